@@ -1,0 +1,53 @@
+# Two commands do all set-up on a fresh Debian 12 + Python 3.11 machine: `make demo`, `make test`.
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV := .venv
+VPY := $(VENV)/bin/python
+STAMP := $(VENV)/.requirements-stamp
+SRC := $(shell find ros_ws/src -type f -not -path '*/__pycache__/*' -not -name '*.pyc')
+INSTALL_STAMP := ros_ws/install/.build-stamp
+# Localhost-only discovery on a project domain, so runs never see the network or each other.
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+export ROS_DOMAIN_ID ?= 42
+ENV := source $(VENV)/bin/activate && source ros_ws/install/setup.bash &&
+
+.PHONY: build demo test bench lock clean apt
+
+build: $(INSTALL_STAMP)
+
+# Debian packages the project uses when present: graphviz renders the bond-graph drawings.
+apt:
+	@command -v dot >/dev/null 2>&1 || { command -v apt-get >/dev/null 2>&1 && [ "$$(id -u)" = 0 ] \
+	  && (apt-get update -qq && apt-get install -y -qq graphviz >/dev/null) \
+	  || echo 'note: graphviz (dot) not installed; DOT files are written but not rendered'; }
+
+$(STAMP): requirements.txt constraints.txt
+	@test -x $(VPY) || $(PYTHON) -m venv $(VENV)
+	$(VPY) -m pip install -q -r requirements.txt
+	@touch $@
+
+$(INSTALL_STAMP): $(STAMP) $(SRC)
+	cd ros_ws && source ../$(VENV)/bin/activate && colcon build --event-handlers console_cohesion- \
+	  console_start_end- summary+ >/dev/null 2>&1 || (echo "colcon build failed; see ros_ws/log/latest_build" && false)
+	@touch $@
+
+demo: build apt
+	$(ENV) ros_ws/install/quad_bg_sim/lib/quad_bg_sim/simulate --model leg --duration 10 --json \
+	  --plot out/leg.png
+	@echo 'plot written to out/leg.png'
+
+test: build apt
+	$(ENV) python -m pytest -q tests ros_ws/src; rc=$$?; \
+	  if [ $$rc -eq 5 ]; then echo 'no tests were collected: failing'; exit 1; fi; exit $$rc
+
+bench: build
+	$(ENV) python -m bench
+
+# Re-pin every transitive dependency from a fresh environment built from requirements.txt.
+lock:
+	rm -rf /tmp/quad-lock && $(PYTHON) -m venv /tmp/quad-lock
+	/tmp/quad-lock/bin/pip install -q $$(grep -v '^-c' requirements.txt | sed 's/#.*//' | tr '\n' ' ')
+	/tmp/quad-lock/bin/pip freeze --all | grep -v '^pip==' > constraints.txt
+
+clean:
+	rm -rf ros_ws/build ros_ws/install ros_ws/log out

@@ -1,0 +1,32 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'quad_bg_sim'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    package_data={package_name: ['py.typed']},
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='quad_bg_sim maintainers',
+    maintainer_email='maintainers@quad-bg-sim.org',
+    description=(
+        'Bond-graph engine, walking-robot models (leg, bipeds, planar and 3D '
+        'quadruped) and the real-time simulator node.'
+    ),
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'equations = quad_bg_sim.cli.equations:main',
+            'simulate = quad_bg_sim.cli.simulate:main',
+        ],
+    },
+)

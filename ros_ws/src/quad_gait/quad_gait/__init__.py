@@ -1,0 +1,1 @@
+"""Joint-angle schedules, gaits and the joint servo (pure core) and the gait nodes."""

@@ -1,0 +1,1 @@
+"""rosbag2-compatible MCAP recording, repair, replay and offline comparison."""
