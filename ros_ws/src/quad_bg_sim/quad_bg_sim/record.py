@@ -1,0 +1,80 @@
+"""
+A run as time series: what the metrics and plots read, whether it came from the offline runner
+or from a recorded bag (which carries the same quantities on its topics).
+
+Energies are cumulative (J since the start) per group, as the plant integrates them: the
+electrical energy of each motor drive (``drive_<joint>``), the motors' mechanical work
+(``mechanical``), the energy each dissipative class took (``dissipated_<role>``) and the rate of
+stored energy's integral (``storage``).
+"""
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+
+@dataclass
+class RunRecord:
+    """
+    Sampled run.
+
+    Arrays have one row per sample: ``t`` (n,), ``theta``/``omega``/``reference``/``currents``
+    (n, joints), ``body`` (n, 6: x, y, ψ, u, v, ω), ``stance`` (n, legs), ``slip`` (n, legs),
+    ``energies`` (n, groups), ``stored`` (n,), ``residual`` (n,): the relative power-balance
+    residual at each sample.
+    """
+
+    model: str
+    gait: str | None
+    joints: tuple[str, ...]
+    legs: tuple[str, ...]
+    walking: bool
+    power_names: tuple[str, ...]
+    t: np.ndarray
+    theta: np.ndarray
+    omega: np.ndarray
+    reference: np.ndarray
+    currents: np.ndarray
+    body: np.ndarray
+    stance: np.ndarray
+    slip: np.ndarray
+    energies: np.ndarray
+    stored: np.ndarray
+    residual: np.ndarray
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def empty(cls, model, gait: str | None, n: int, power_names: tuple[str, ...]) -> 'RunRecord':
+        """Preallocate ``n`` samples for a :class:`~quad_bg_sim.models.Model`."""
+        nj, nl = len(model.joints), len(model.legs) if model.walking else 0
+        names = tuple(power_names)
+        return cls(
+            model=model.id, gait=gait, joints=model.joints,
+            legs=model.legs if model.walking else (), walking=model.walking, power_names=names,
+            t=np.zeros(n), theta=np.zeros((n, nj)), omega=np.zeros((n, nj)),
+            reference=np.zeros((n, nj)), currents=np.zeros((n, nj)), body=np.zeros((n, 6)),
+            stance=np.zeros((n, nl), dtype=bool), slip=np.zeros((n, nl)),
+            energies=np.zeros((n, len(names))), stored=np.zeros(n), residual=np.zeros(n),
+            meta={'body_mass_kg': model.parameters.get('M_b'), 'gravity': model.parameters.get(
+                'g', 9.81), 'parameters': dict(model.parameters), 'tables': list(model.tables)})
+
+    def sample(self, k: int, plant, reference: np.ndarray, currents: np.ndarray) -> None:
+        """Store the plant's state as sample ``k`` with the servo's reference and command."""
+        self.t[k] = plant.t
+        self.theta[k] = plant.joint_positions()
+        self.omega[k] = plant.joint_velocities()
+        self.reference[k] = reference
+        self.currents[k] = currents
+        self.energies[k] = plant.energies
+        self.stored[k] = plant.stored_energy() - plant.initial_energy
+        self.residual[k] = plant.power_balance_residual()
+        if self.walking:
+            self.body[k] = plant.body_state()
+            self.stance[k] = [plant.contacts[leg].stance for leg in self.legs]
+            traction = plant.traction()
+            self.slip[k] = [np.hypot(traction[leg][2], traction[leg][3]) for leg in self.legs]
+
+    def energy(self, group: str) -> np.ndarray:
+        """Cumulative energy [J] of one group over the samples."""
+        return self.energies[:, self.power_names.index(group)]
