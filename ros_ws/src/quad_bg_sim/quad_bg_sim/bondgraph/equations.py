@@ -26,6 +26,7 @@ T = sp.Symbol('t', real=True)
 _FUNCTIONS = {
     'sin': sp.sin, 'cos': sp.cos, 'tan': sp.tan, 'asin': sp.asin, 'acos': sp.acos,
     'atan': sp.atan, 'atan2': sp.atan2, 'sinh': sp.sinh, 'cosh': sp.cosh, 'tanh': sp.tanh,
+    'asinh': sp.asinh, 'acosh': sp.acosh, 'atanh': sp.atanh,
     'exp': sp.exp, 'log': sp.log, 'sqrt': sp.sqrt, 'abs': sp.Abs, 'sign': sp.sign,
     'min': sp.Min, 'max': sp.Max, 'pi': sp.pi,
 }
@@ -372,7 +373,7 @@ def _solve(defs, owner, variables, graph):
             raise BondGraphError(f"singular algebraic loop through {', '.join(elements)}")
         solution = a.LUsolve(rhs)
         for v, val in zip(comp, solution):
-            values[v] = sp.together(val)
+            values[v] = sp.simplify(val)  # small loops: a readable closed form is cheap
             sequence.append((v, values[v]))
         loops.append(tuple(resistors))
     return values, sequence, loops

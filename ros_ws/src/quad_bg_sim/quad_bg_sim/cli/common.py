@@ -1,0 +1,40 @@
+"""What every command-line entry point shares: one-line errors instead of tracebacks."""
+
+import sys
+from typing import Callable, NoReturn
+
+from ..bondgraph.graph import BondGraphError
+from ..models.parameters import ParameterError
+
+# Errors a user causes with bad input; anything else is a bug and keeps its traceback.
+USER_ERRORS = (BondGraphError, ParameterError, ValueError, OSError)
+
+
+def fail(prog: str, message: str, code: int = 2) -> NoReturn:
+    """Print ``prog: error: message`` on stderr and exit."""
+    print(f'{prog}: error: {message}', file=sys.stderr)
+    raise SystemExit(code)
+
+
+def guarded(prog: str, body: Callable[[], int | None]) -> int:
+    """Run ``body``; a user error becomes one line on stderr and exit code 2."""
+    try:
+        return int(body() or 0)
+    except USER_ERRORS as exc:
+        fail(prog, str(exc))
+    except KeyboardInterrupt:
+        return 130
+
+
+def parse_assignments(items: list[str]) -> dict[str, float]:
+    """``['K_1=12', 'mu_f=0.5']`` → ``{'K_1': 12.0, 'mu_f': 0.5}``."""
+    out = {}
+    for item in items:
+        key, sep, value = item.partition('=')
+        try:
+            if not sep or not key:
+                raise ValueError
+            out[key.strip()] = float(value)
+        except ValueError:
+            raise ValueError(f"--set '{item}': expected NAME=NUMBER") from None
+    return out

@@ -1,0 +1,69 @@
+"""``simulate``: run a model and its gait offline (no DDS) and print the run's metrics."""
+
+import argparse
+import json
+import sys
+
+from .common import guarded, parse_assignments
+from ..bondgraph.integrate import DEFAULT_METHOD, METHODS
+from ..metrics import compute_metrics
+from ..models import MODELS
+from ..runner import RunConfig, run
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog='simulate',
+        description='Simulate a model with its gait schedule and joint servo, offline and '
+                    'deterministic, and print the run metrics.')
+    p.add_argument('--model', default='leg', choices=sorted(MODELS))
+    p.add_argument('--gait', default=None,
+                   help='gait name from quad_gait config/gaits.yaml (default: the model\'s own)')
+    p.add_argument('--duration', type=float, default=10.0, help='simulated seconds (10)')
+    p.add_argument('--step', type=float, default=1e-3, help='physics step, s (0.001)')
+    p.add_argument('--control-period', type=float, default=2e-3,
+                   help='servo period, s, a multiple of the step (0.002)')
+    p.add_argument('--method', default=DEFAULT_METHOD, choices=sorted(METHODS))
+    p.add_argument('--params', nargs='+', metavar='FILE', help='parameter tables to use instead')
+    p.add_argument('--set', nargs='+', default=[], metavar='NAME=VALUE',
+                   help='override single parameters')
+    p.add_argument('--mirrored', action='store_true', help='exchange left and right legs')
+    p.add_argument('--json', action='store_true', help='print one JSON object')
+    p.add_argument('--plot', metavar='FILE.png', help='plot link angles with their references')
+    p.add_argument('--quiet', action='store_true', help='no progress on stderr')
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+
+    def body() -> int:
+        config = RunConfig(model=args.model, gait=args.gait, duration=args.duration,
+                           physics_step=args.step, control_period=args.control_period,
+                           method=args.method, tables=tuple(args.params) if args.params else None,
+                           overrides=parse_assignments(args.set), mirrored=args.mirrored)
+
+        def progress(fraction: float) -> None:
+            print(f'\rsimulate: {fraction * 100:5.1f} %', end='', file=sys.stderr, flush=True)
+
+        record = run(config, None if args.quiet else progress)
+        if not args.quiet:
+            print(file=sys.stderr)
+            if record.walking:
+                print(record.meta['gait_description'], file=sys.stderr)
+        metrics = compute_metrics(record)
+        if args.plot:
+            from ..plots import plot_joint_angles
+            metrics['plot'] = str(plot_joint_angles(record, args.plot))
+        if args.json:
+            print(json.dumps(metrics))
+        else:
+            for key, value in metrics.items():
+                print(f'{key}: {value}')
+        return 0
+
+    return guarded('simulate', body)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,69 @@
+"""PNG figures of runs: link angles against their references (thesis Fig. 3.5, 4.6-4.10),
+body x against time for several runs (Fig. 4.12) and the x-y path."""
+
+from pathlib import Path
+from typing import Mapping
+
+import matplotlib
+
+matplotlib.use('Agg')
+import matplotlib.pyplot as plt  # noqa: E402 (the backend must be chosen first)
+
+from .record import RunRecord  # noqa: E402
+
+
+def _save(fig, path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_joint_angles(record: RunRecord, path: str | Path, title: str | None = None) -> Path:
+    """Each link's angle and its reference against time, one panel per leg."""
+    legs = record.legs or tuple(dict.fromkeys(j.rsplit('_link', 1)[0] for j in record.joints))
+    fig, axes = plt.subplots(len(legs), 1, figsize=(9, 2.2 * len(legs) + 0.8), sharex=True,
+                             squeeze=False)
+    for ax, leg in zip(axes[:, 0], legs):
+        for i, joint in enumerate(record.joints):
+            if not joint.startswith(leg + '_link'):
+                continue
+            line, = ax.plot(record.t, record.theta[:, i], label=f'{joint}')
+            ax.plot(record.t, record.reference[:, i], '--', color=line.get_color(), lw=0.8,
+                    label=f'{joint} reference')
+        ax.set_ylabel(f'{leg}\nangle [rad]')
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc='upper right', ncol=2)
+    axes[-1, 0].set_xlabel('time [s]')
+    fig.suptitle(title or f'{record.model} {record.gait or ""}: link angles'.strip())
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_body_x(records: Mapping[str, RunRecord], path: str | Path) -> Path:
+    """Body x against time for several runs in one figure."""
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for label, rec in records.items():
+        ax.plot(rec.t, rec.body[:, 0], label=label)
+    ax.set_xlabel('time [s]')
+    ax.set_ylabel('body x [m]')
+    ax.grid(alpha=0.3)
+    ax.legend()
+    ax.set_title('Distance travelled')
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_paths(records: Mapping[str, RunRecord], path: str | Path) -> Path:
+    """The x-y paths of several runs."""
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for label, rec in records.items():
+        ax.plot(rec.body[:, 0], rec.body[:, 1], label=label)
+    ax.set_xlabel('x [m]')
+    ax.set_ylabel('y [m]')
+    ax.grid(alpha=0.3)
+    ax.legend()
+    ax.set_title('Body path in odom')
+    fig.tight_layout()
+    return _save(fig, path)
