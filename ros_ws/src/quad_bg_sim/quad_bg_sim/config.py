@@ -1,4 +1,4 @@
-"""Where the package's YAML data lives: the source tree's config/ when run from source, else share/."""
+"""Where the package's YAML data lives: config/ of the source tree, else the installed share/."""
 
 from pathlib import Path
 

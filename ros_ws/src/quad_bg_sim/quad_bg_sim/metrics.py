@@ -23,7 +23,7 @@ def _rms(x: np.ndarray, axis: int = 0) -> np.ndarray:
 
 def compute_metrics(record: RunRecord) -> dict[str, Any]:
     """
-    The metrics dictionary of one run (the ``simulate --json`` object).
+    Compute the metrics dictionary of one run (the ``simulate --json`` object).
 
     :return: keys ``model``, ``gait``, ``duration_s``, ``wall_s``, ``rtf``,
         ``tracking_rms_rad``, ``max_angle_rad``, ``min_angle_rad``, ``energy_J`` (net,

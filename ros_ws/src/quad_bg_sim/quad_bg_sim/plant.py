@@ -116,6 +116,9 @@ class Plant:
                 self._upper_idx[leg] = idx_st[upper.angle]
             self._body_idx = [idx_st[n] for n in ('x', 'y', 'psi', 'p_body_u_inertia',
                                                   'p_body_v_inertia', 'p_body_w_inertia')]
+        self._traction_bonds = {
+            leg: tuple(model.graph.bonds_of(f'{leg}_traction_{axis}')[0].index
+                       for axis in ('t', 'n')) for leg in self.contacts}
         self.power_names = self.derived.power_names
         self.method = method
         self._solver_options = dict(solver_options or {})
@@ -212,7 +215,7 @@ class Plant:
         return efforts[self._torque_bond]
 
     def powers(self) -> dict[str, float]:
-        """The grouped powers [W] at the current state (drive_<joint>, mechanical, ...)."""
+        """Return the grouped powers [W] at the current state (drive_<joint>, mechanical, ...)."""
         values = self.derived.powers(self.solver.t, self.solver.y, self.u, self.P)
         return dict(zip(self.power_names, values.tolist()))
 
@@ -240,12 +243,9 @@ class Plant:
         """Per leg: traction force on the foot (tangential, normal) [N] and slip (t, n) [m/s]."""
         efforts, flows = self.bond_values()
         out = {}
-        for leg in self.contacts:
-            vals = []
-            for axis in ('t', 'n'):
-                b = self.model.graph.bonds_of(f'{leg}_traction_{axis}')[0]
-                vals.append((-efforts[b.index], flows[b.index]))
-            out[leg] = (vals[0][0], vals[1][0], vals[0][1], vals[1][1])
+        for leg, (bt, bn) in self._traction_bonds.items():
+            # The resistor's effort opposes the slip; the force on the foot is its negative.
+            out[leg] = (-efforts[bt], -efforts[bn], flows[bt], flows[bn])
         return out
 
     def power_balance_residual(self) -> float:

@@ -1,5 +1,9 @@
-"""PNG figures of runs: link angles against their references (thesis Fig. 3.5, 4.6-4.10),
-body x against time for several runs (Fig. 4.12) and the x-y path."""
+"""
+PNG figures of runs.
+
+Link angles against their references (thesis Fig. 3.5, 4.6-4.10), body x against time for
+several runs (Fig. 4.12) and the x-y path.
+"""
 
 from pathlib import Path
 from typing import Mapping
@@ -56,7 +60,7 @@ def plot_body_x(records: Mapping[str, RunRecord], path: str | Path) -> Path:
 
 
 def plot_paths(records: Mapping[str, RunRecord], path: str | Path) -> Path:
-    """The x-y paths of several runs."""
+    """Plot the x-y paths of several runs."""
     fig, ax = plt.subplots(figsize=(8, 4.5))
     for label, rec in records.items():
         ax.plot(rec.body[:, 0], rec.body[:, 1], label=label)

@@ -1,6 +1,8 @@
 """
-A run as time series: what the metrics and plots read, whether it came from the offline runner
-or from a recorded bag (which carries the same quantities on its topics).
+A run as time series.
+
+What the metrics and plots read, whether it came from the offline runner or from a recorded bag
+(which carries the same quantities on its topics).
 
 Energies are cumulative (J since the start) per group, as the plant integrates them: the
 electrical energy of each motor drive (``drive_<joint>``), the motors' mechanical work

@@ -12,6 +12,7 @@ import time
 from typing import Callable, Mapping
 
 import numpy as np
+
 from quad_gait.gaits import Gait, load_gaits
 from quad_gait.servo import JointServo, load_servo
 
@@ -62,7 +63,7 @@ class RunConfig:
 
 def resolve_gait(model: Model, name: str | None, gait_file: str | None = None,
                  mirrored: bool = False) -> Gait:
-    """The gait ``name`` (or the model's default), checked against the model's legs."""
+    """Return the gait ``name`` (or the model's default), checked against the model's legs."""
     gaits = load_gaits(gait_file)
     name = name or DEFAULT_GAIT.get(model.id)
     if name not in gaits:
@@ -85,13 +86,13 @@ class Controller:
     joints: tuple[str, ...]
 
     def command(self, t: float, theta: np.ndarray, omega: np.ndarray) -> tuple[np.ndarray, ...]:
-        """Reference (angle, rate, acceleration) at ``t`` and the currents that track it."""
+        """Return the reference angles at ``t`` and the currents that track the reference."""
         ref = self.gait.reference(t, self.joints)
         return ref[0], self.servo.currents(theta, omega, *ref)
 
 
 def make_controller(model: Model, gait: Gait, servo_file: str | None = None) -> Controller:
-    """The servo and gait for ``model``'s joints."""
+    """Build the servo and gait controller for ``model``'s joints."""
     return Controller(gait, load_servo(model.id, model.joints, servo_file), model.joints)
 
 

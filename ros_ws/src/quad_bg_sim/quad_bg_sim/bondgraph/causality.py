@@ -32,7 +32,7 @@ class Causality:
     free_resistors: tuple[str, ...]
 
     def sets_effort(self, bond: Bond, element: str) -> bool:
-        """True when ``element`` (an end of ``bond``) sets the bond's effort."""
+        """Tell whether ``element`` (an end of ``bond``) sets the bond's effort."""
         side = TAIL if bond.tail == element else HEAD
         return self.effort_by[bond.index] == side
 

@@ -4,11 +4,12 @@ Straight-line code for derived equations, generated once per model.
 sympy's common-subexpression elimination turns the state rates, their Jacobian and every bond's
 effort and flow into flat Python functions of floats (``math`` functions, no graph walk, no
 sympy at run time). Arguments: ``t`` (float), ``y`` (states), ``u`` (inputs), ``P``
-(parameters), each an ndarray or sequence of floats in the order of :class:`~.equations.StateEquations`.
+(parameters), each an ndarray or sequence of floats in the order of
+:class:`~.equations.StateEquations`.
 """
 
-import math
 from dataclasses import dataclass
+import math
 from typing import Callable, Sequence
 
 import numpy as np

@@ -62,12 +62,12 @@ class StateEquations:
 
     @property
     def symbols(self) -> dict[str, sp.Symbol]:
-        """All named symbols: states, inputs, parameters and ``t``."""
+        """Map every name (states, inputs, parameters and ``t``) to its symbol."""
         names = self.states + self.inputs + self.parameters
         return {**{n: sp.Symbol(n, real=True) for n in names}, 't': T}
 
     def sensor(self, name: str) -> sp.Expr:
-        """The reading of sensor element ``name`` (a De's effort or a Df's flow)."""
+        """Return the reading of sensor ``name`` (a De's effort or a Df's flow)."""
         el = self.graph.elements.get(name)
         if el is None or el.kind not in ('De', 'Df'):
             raise BondGraphError(f"'{name}' is not a sensor of '{self.graph.name}'")
@@ -76,7 +76,7 @@ class StateEquations:
 
 
 def bond_symbols(n: int) -> tuple[list[sp.Symbol], list[sp.Symbol]]:
-    """The effort and flow symbols ``e<i>``, ``f<i>`` of ``n`` bonds."""
+    """Make the effort and flow symbols ``e<i>``, ``f<i>`` of ``n`` bonds."""
     return ([sp.Symbol(f'e{i}', real=True) for i in range(n)],
             [sp.Symbol(f'f{i}', real=True) for i in range(n)])
 

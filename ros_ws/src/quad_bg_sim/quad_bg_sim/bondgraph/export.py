@@ -26,15 +26,15 @@ def _subscripted(names: list[str]) -> dict[sp.Symbol, str]:
 
 
 def equations_text(eqs: StateEquations) -> str:
-    """The state equations and what they are made of, as plain text."""
+    """Format the state equations and what they are made of as plain text."""
     g = eqs.graph
     lines = [f'model {g.name}: {len(g.elements)} elements, {len(g.bonds)} bonds, '
              f'{len(eqs.states)} states']
     if g.description:
         lines.append(g.description)
     lines.append('')
-    lines.append('states: ' + ', '.join(f'{s} ({k})' for s, k in zip(eqs.states,
-                                                                  eqs.state_kinds)))
+    kinds = zip(eqs.states, eqs.state_kinds)
+    lines.append('states: ' + ', '.join(f'{s} ({k})' for s, k in kinds))
     lines.append('inputs: ' + (', '.join(eqs.inputs) or 'none'))
     lines.append('parameters: ' + ', '.join(f'{p} = {g.parameters[p]:g}'
                                             for p in eqs.parameters))
@@ -50,7 +50,7 @@ def equations_text(eqs: StateEquations) -> str:
 
 
 def equations_latex(eqs: StateEquations) -> str:
-    """The state equations as a LaTeX ``align*`` environment."""
+    """Format the state equations as a LaTeX ``align*`` environment."""
     names = _subscripted(eqs.states + eqs.inputs + eqs.parameters)
     rows = []
     for name, rate in zip(eqs.states, eqs.rates):
@@ -60,7 +60,7 @@ def equations_latex(eqs: StateEquations) -> str:
 
 
 def to_dot(eqs: StateEquations) -> str:
-    """The causally assigned graph in Graphviz DOT."""
+    """Draw the causally assigned graph in Graphviz DOT."""
     g = eqs.graph
     lines = [f'digraph "{g.name}" {{', '  graph [rankdir=LR, fontsize=10];',
              '  node [shape=plaintext, fontsize=10];', '  edge [arrowsize=0.7];']

@@ -115,7 +115,8 @@ class BondGraph:
         kind = str(kind)
         if kind not in ELEMENT_KINDS:
             raise BondGraphError(
-                f"element '{name}': unknown kind '{kind}' (valid: {', '.join(sorted(ELEMENT_KINDS))})")
+                f"element '{name}': unknown kind '{kind}'"
+                f" (valid: {', '.join(sorted(ELEMENT_KINDS))})")
         if not name or not str(name).replace('_', 'a').isalnum():
             raise BondGraphError(f"element '{name}': names are letters, digits and underscores")
         if name in self.elements or name in self.parameters or name in self.inputs:
@@ -148,7 +149,7 @@ class BondGraph:
             if end not in self.elements:
                 raise BondGraphError(f"bond {tail} -> {head}: no element named '{end}'")
         if tail == head:
-            raise BondGraphError(f"bond {tail} -> {head}: a bond needs two different elements")
+            raise BondGraphError(f'bond {tail} -> {head}: a bond needs two different elements')
         bond = Bond(len(self.bonds), tail, head)
         self.bonds.append(bond)
         return bond
@@ -163,7 +164,7 @@ class BondGraph:
             raise BondGraphError(f"parameter '{name}': value {value!r} is not a number") from None
         return name
 
-    def input(self, name: str) -> str:
+    def add_input(self, name: str) -> str:
         """Declare an input signal (a source value or mode set from outside at each step)."""
         if name in self.elements or name in self.parameters or name in self.inputs:
             raise BondGraphError(f"input '{name}': the name is already used")
@@ -183,7 +184,7 @@ class BondGraph:
         return [b for b in self.bonds if name in (b.tail, b.head)]
 
     def find_bond(self, a: str, b: str) -> Bond:
-        """The bond between elements ``a`` and ``b`` (either direction)."""
+        """Return the bond between elements ``a`` and ``b`` (either direction)."""
         for bond in self.bonds:
             if {bond.tail, bond.head} == {a, b}:
                 return bond
@@ -210,7 +211,7 @@ class BondGraph:
                 if (n_in, n_out) != (1, 1):
                     raise BondGraphError(
                         f"element '{el.name}' ({el.kind}) needs one bond in and one bond out"
-                        f" (has {n_in} in, {n_out} out)")
+                        f' (has {n_in} in, {n_out} out)')
         for el in self.elements.values():
             if el.kind in JUNCTIONS and len(self.bonds_of(el.name)) < 2:
                 raise BondGraphError(f"junction '{el.name}' has fewer than two bonds (dangling)")

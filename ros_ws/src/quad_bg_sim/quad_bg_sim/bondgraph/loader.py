@@ -53,7 +53,7 @@ def graph_from_dict(doc: Mapping[str, Any], source: str = '<dict>',
         if parameters:
             g.with_parameters(parameters)
         for name in list(doc.get('inputs') or []):
-            g.input(str(name))
+            g.add_input(str(name))
         elements = doc.get('elements')
         if not isinstance(elements, Mapping) or not elements:
             raise BondGraphError("'elements' must be a non-empty mapping")

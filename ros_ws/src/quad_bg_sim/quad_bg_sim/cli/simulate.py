@@ -8,7 +8,7 @@ from .common import guarded, parse_assignments
 from ..bondgraph.integrate import DEFAULT_METHOD, METHODS
 from ..metrics import compute_metrics
 from ..models import MODELS
-from ..runner import RunConfig, run
+from ..runner import run, RunConfig
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -18,7 +18,7 @@ def _parser() -> argparse.ArgumentParser:
                     'deterministic, and print the run metrics.')
     p.add_argument('--model', default='leg', choices=sorted(MODELS))
     p.add_argument('--gait', default=None,
-                   help='gait name from quad_gait config/gaits.yaml (default: the model\'s own)')
+                   help="gait name from quad_gait config/gaits.yaml (default: the model's own)")
     p.add_argument('--duration', type=float, default=10.0, help='simulated seconds (10)')
     p.add_argument('--step', type=float, default=1e-3, help='physics step, s (0.001)')
     p.add_argument('--control-period', type=float, default=2e-3,

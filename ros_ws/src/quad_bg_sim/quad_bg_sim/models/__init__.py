@@ -50,7 +50,7 @@ class Model:
         return tuple(p.joint for p in self.parts)
 
     def leg_of(self, joint: str) -> str:
-        """The leg a joint belongs to."""
+        """Return the leg a joint belongs to."""
         return joint.rsplit('_link', 1)[0]
 
 

@@ -1,4 +1,4 @@
-"""
+r"""
 Leg sub-models: the actuated link (thesis Fig. 3.2) and the complete two-link leg (Fig. 3.3).
 
 Actuated link, source to link (MODEL.md §3, with the project's decisions)::
@@ -39,7 +39,7 @@ def add_actuated_link(g: BondGraph, joint: str, mu: str, damping: str) -> JointP
     :param damping: name of the rotor-to-link damping parameter (thesis K_m).
     """
     j = joint
-    current = g.input(f'i_{j}')
+    current = g.add_input(f'i_{j}')
     g.add('Sf', f'{j}_source', flow=current, role='motor_drive')
     g.add('0', f'{j}_elec')
     g.add('R', f'{j}_shunt', r='R_sh', role='shunt_resistance')

@@ -75,7 +75,7 @@ def add_foot(g: BondGraph, leg: str, hip: tuple[str, str], links: list[tuple[Joi
         g.add('MTF', name, modulus=f'({length})*cos({parts.angle})')
         g.connect(parts.link, name)
         g.connect(name, slip['t'])
-    stance = g.input(f'stance_{leg}')
+    stance = g.add_input(f'stance_{leg}')
     normal = f'{stance}*M_b*g/max(1, {n_stance})'
     speeds = {axis: _slip_speed(g, slip_axis=axis, leg=leg, hip=hip, cd=cd, sd=sd, links=links)
               for axis in ('t', 'n')}
@@ -90,7 +90,7 @@ def _is_zero(expr: str) -> bool:
 
 
 def _slip_speed(g: BondGraph, slip_axis: str, leg: str, hip, cd, sd, links) -> str:
-    """The slip speed along one axis as a state expression (for the other axis' friction law)."""
+    """Write the slip speed along one axis as a state expression (for the other axis' law)."""
     xh, yh = hip
     u, v, w = 'p_body_u_inertia/M_b', 'p_body_v_inertia/M_b', 'p_body_w_inertia/I_b'
     if slip_axis == 't':

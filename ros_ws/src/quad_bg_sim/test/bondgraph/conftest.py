@@ -4,22 +4,23 @@ import sys
 import types
 
 import pytest
+
 from quad_bg_sim.bondgraph import BondGraph
 
 
 @pytest.fixture
 def textbook() -> types.ModuleType:
-    """This module: its functions build the textbook graphs."""
+    """Return this module, whose functions build the textbook graphs."""
     return sys.modules[__name__]
 
 
 def mass_spring_damper(m: float = 2.0, k: float = 50.0, b: float = 3.0) -> BondGraph:
-    """Se(F) on a 1-junction with I(m), C(1/k), R(b): m x'' + b x' + k x = F."""
+    """Build Se(F) on a 1-junction with I(m), C(1/k), R(b): m x'' + b x' + k x = F."""
     g = BondGraph('msd')
     g.parameter('m', m)
     g.parameter('k', k)
     g.parameter('b', b)
-    g.input('F')
+    g.add_input('F')
     g.add('Se', 'force', effort='F')
     g.add('1', 'v')
     g.add('I', 'mass', inertia='m')
@@ -32,7 +33,7 @@ def mass_spring_damper(m: float = 2.0, k: float = 50.0, b: float = 3.0) -> BondG
 
 
 def rc(r: float = 2.0, c: float = 0.5, q0: float = 1.0) -> BondGraph:
-    """A charged capacitor discharging through a resistor (a 1-junction loop)."""
+    """Build a charged capacitor discharging through a resistor (a 1-junction loop)."""
     g = BondGraph('rc')
     g.parameter('R', r)
     g.parameter('Cap', c)
@@ -45,11 +46,11 @@ def rc(r: float = 2.0, c: float = 0.5, q0: float = 1.0) -> BondGraph:
 
 
 def rl(r: float = 4.0, ind: float = 0.5) -> BondGraph:
-    """A voltage step on a series R-L circuit."""
+    """Build a voltage step on a series R-L circuit."""
     g = BondGraph('rl')
     g.parameter('R', r)
     g.parameter('L', ind)
-    g.input('V')
+    g.add_input('V')
     g.add('Se', 'src', effort='V')
     g.add('1', 'loop')
     g.add('R', 'res', r='R')
@@ -62,11 +63,11 @@ def rl(r: float = 4.0, ind: float = 0.5) -> BondGraph:
 
 def dc_motor(r: float = 1.0, ind: float = 0.5, k: float = 0.1, j: float = 0.01,
              b: float = 0.001) -> BondGraph:
-    """A DC motor on a voltage source: electrical 1-junction, GY, mechanical 1-junction."""
+    """Build a DC motor on a voltage source: electrical 1-junction, GY, mechanical 1-junction."""
     g = BondGraph('motor')
     for name, value in (('R', r), ('L', ind), ('k', k), ('J', j), ('b', b)):
         g.parameter(name, value)
-    g.input('V')
+    g.add_input('V')
     g.add('Se', 'src', effort='V')
     g.add('1', 'coil_current')
     g.add('R', 'armature', r='R')
@@ -84,7 +85,7 @@ def dc_motor(r: float = 1.0, ind: float = 0.5, k: float = 0.1, j: float = 0.01,
 
 
 def oscillator(m: float = 1.5, k: float = 20.0, x0: float = 0.1) -> BondGraph:
-    """An undamped mass-spring oscillator displaced by x0."""
+    """Build an undamped mass-spring oscillator displaced by x0."""
     g = BondGraph('oscillator')
     g.parameter('m', m)
     g.parameter('k', k)
@@ -97,7 +98,7 @@ def oscillator(m: float = 1.5, k: float = 20.0, x0: float = 0.1) -> BondGraph:
 
 
 def current_driven_resistors(r1: float = 0.1, r2: float = 0.3) -> BondGraph:
-    """Sf into a shunt R1 in parallel with R2 in series with a gyrator and a rotor.
+    """Build Sf into a shunt R1 in parallel with R2 in series with a gyrator and a rotor.
 
     The two resistors meet with no storage between them: a linear algebraic loop.
     """
@@ -106,7 +107,7 @@ def current_driven_resistors(r1: float = 0.1, r2: float = 0.3) -> BondGraph:
     g.parameter('R2', r2)
     g.parameter('mu', 0.7)
     g.parameter('J', 2.0)
-    g.input('i')
+    g.add_input('i')
     g.add('Sf', 'src', flow='i')
     g.add('0', 'node')
     g.add('R', 'shunt', r='R1')

@@ -1,6 +1,7 @@
 """Every bad graph fails with a one-line error that names the element at fault."""
 
 import pytest
+
 from quad_bg_sim.bondgraph import BondGraph, BondGraphError
 from quad_bg_sim.bondgraph.causality import assign_causality
 from quad_bg_sim.bondgraph.equations import derive

@@ -2,10 +2,11 @@
 
 import numpy as np
 import pytest
+import sympy as sp
+
 from quad_bg_sim.bondgraph.codegen import compile_equations
 from quad_bg_sim.bondgraph.equations import derive
 from quad_bg_sim.bondgraph.integrate import make_solver
-import sympy as sp
 
 
 def _numeric(graph, inputs=()):
@@ -108,7 +109,7 @@ def test_modulated_transformer_follows_its_state(textbook):
     g = BondGraph('lever')
     g.parameter('L', 0.3)
     g.parameter('J', 2.0)
-    g.input('F')
+    g.add_input('F')
     g.add('Se', 'push', effort='F')
     g.add('1', 'tip')
     g.add('MTF', 'lever', modulus='L*cos(theta)')

@@ -4,13 +4,14 @@ from pathlib import Path
 import shutil
 
 import pytest
+import sympy as sp
+
 from quad_bg_sim.bondgraph import BondGraph, BondGraphError
 from quad_bg_sim.bondgraph.equations import derive
 from quad_bg_sim.bondgraph.export import equations_latex, equations_text, to_dot, write_dot
 from quad_bg_sim.bondgraph.loader import graph_from_dict, load_graph
 from quad_bg_sim.config import config_path
 from quad_bg_sim.models.legs import add_actuated_link
-import sympy as sp
 
 LINK_YAML = config_path('graphs/actuated_link.yaml')
 
