@@ -10,6 +10,7 @@ that does not move keeps its state.
 """
 
 from dataclasses import dataclass
+import math
 
 
 @dataclass
@@ -28,7 +29,7 @@ class LegContact:
     extreme: float = 0.0
 
     def __post_init__(self) -> None:
-        if not self.hysteresis > 0.0:
+        if not (math.isfinite(self.hysteresis) and self.hysteresis > 0.0):
             raise ValueError(f'contact hysteresis must be positive, got {self.hysteresis!r} rad')
 
     def reset(self, theta1: float, stance: bool = True) -> None:

@@ -42,8 +42,10 @@ def compute_metrics(record: RunRecord) -> dict[str, Any]:
     positive = float(np.clip(increments, 0.0, None).sum())
     dissipated = {n[len('dissipated_'):]: float(record.energy(n)[-1] - record.energy(n)[0])
                   for n in record.power_names if n.startswith('dissipated_')}
+    external = {n[len('source_'):]: float(record.energy(n)[-1] - record.energy(n)[0])
+                for n in record.power_names if n.startswith('source_')}
     stored = float(record.stored[-1] - record.stored[0])
-    balance = net - stored - sum(dissipated.values())
+    balance = net + sum(external.values()) - stored - sum(dissipated.values())
     throughput = max(abs(net), positive, abs(stored), sum(abs(v) for v in dissipated.values()))
     out: dict[str, Any] = {
         'model': record.model,
@@ -58,6 +60,7 @@ def compute_metrics(record: RunRecord) -> dict[str, Any]:
         'mechanical_work_J': float(record.energy('mechanical')[-1] - record.energy(
             'mechanical')[0]),
         'dissipated_J': dissipated,
+        'source_J': external,
         'stored_change_J': stored,
         'power_balance_max_rel': float(np.max(record.residual)) if len(record.residual) else None,
         'energy_balance_rel': abs(balance) / throughput if throughput > 0 else 0.0,

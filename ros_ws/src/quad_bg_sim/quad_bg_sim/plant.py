@@ -13,16 +13,20 @@ Nothing here imports rclpy: the offline runner and the simulator node both step 
 
 from dataclasses import dataclass
 from functools import lru_cache
+import math
 from typing import Mapping, Sequence
 
 import numpy as np
-import sympy as sp
 
-from .bondgraph.codegen import compile_equations, compile_source, generate_source
+from .bondgraph.codegen import compile_equations
 from .bondgraph.equations import derive, StateEquations
 from .bondgraph.integrate import DEFAULT_METHOD, make_solver, METHODS, ReferenceSolver
 from .contact import LegContact
 from .models import build_model, Model
+
+
+class SimulationError(RuntimeError):
+    """The integration failed (a non-finite state): the message says when and with what step."""
 
 
 REFERENCE_METHODS = {name for name, cls in METHODS.items() if issubclass(cls, ReferenceSolver)}
@@ -30,33 +34,63 @@ REFERENCE_METHODS = {name for name, cls in METHODS.items() if issubclass(cls, Re
 
 @dataclass(frozen=True)
 class Derived:
-    """A model structure's equations and generated code (shared by plants of one model id)."""
+    """
+    A model structure's equations and generated code (shared by plants of one model id).
+
+    ``power_matrix`` (groups × bonds) maps the bonds' e·f products to the group powers.
+    """
 
     equations: StateEquations
     rhs: object
     jac: object
     bonds: object
     energy: object
-    powers: object
+    power_matrix: np.ndarray
     power_names: tuple[str, ...]
 
+    def powers(self, t: float, y: np.ndarray, u: np.ndarray, P: np.ndarray) -> np.ndarray:
+        """Group powers [W] at a state, in the order of ``power_names``."""
+        v = self.bonds(t, y, u, P)
+        n = self.power_matrix.shape[1]
+        return self.power_matrix @ (v[:n] * v[n:])
 
-def _power_groups(model: Model, eqs: StateEquations) -> dict[str, sp.Expr]:
-    groups: dict[str, sp.Expr] = {}
+
+def _power_groups(model: Model) -> tuple[tuple[str, ...], np.ndarray]:
+    g = model.graph
+    rows: dict[str, dict[int, float]] = {}
+
+    def add(group: str, bond: int, weight: float) -> None:
+        row = rows.setdefault(group, {})
+        row[bond] = row.get(bond, 0.0) + weight
+
+    def into(name: str) -> tuple[int, float]:
+        # A one-port's power in is e·f when it is the bond's head, −e·f when it is the tail.
+        b, = g.bonds_of(name)
+        return b.index, (1.0 if b.head == name else -1.0)
+
     for part in model.parts:
-        groups[f'drive_{part.joint}'] = -eqs.power_in[part.source]
-    mech = sp.Integer(0)
+        add(f'drive_{part.joint}', *_negated(into(part.source)))
     for part in model.parts:
-        _, out = model.graph.ports(part.motor)
-        mech += eqs.efforts[out.index] * eqs.flows[out.index]
-    groups['mechanical'] = mech
-    for el in model.graph.elements.values():
+        add('mechanical', g.ports(part.motor)[1].index, 1.0)
+    drives = {part.source for part in model.parts}
+    for el in g.elements.values():
         if el.kind == 'R':
-            key = f'dissipated_{el.role}'
-            groups[key] = groups.get(key, sp.Integer(0)) + eqs.power_in[el.name]
-    groups['storage'] = sp.Add(*[eqs.power_in[el.name] for el in model.graph.elements.values()
-                                 if el.kind in ('I', 'C')])
-    return groups
+            add(f'dissipated_{el.role}', *into(el.name))
+        elif el.kind in ('Se', 'Sf') and el.name not in drives:
+            # Other sources (gravity): the power they deliver.
+            add(f'source_{el.role}', *_negated(into(el.name)))
+    for el in g.elements.values():
+        if el.kind in ('I', 'C'):
+            add('storage', *into(el.name))
+    matrix = np.zeros((len(rows), len(g.bonds)))
+    for i, row in enumerate(rows.values()):
+        for bond, weight in row.items():
+            matrix[i, bond] = weight
+    return tuple(rows), matrix
+
+
+def _negated(pair: tuple[int, float]) -> tuple[int, float]:
+    return pair[0], -pair[1]
 
 
 @lru_cache(maxsize=None)
@@ -65,10 +99,8 @@ def derived_for(model_id: str, structure: tuple[str, ...]) -> Derived:
     model = build_model(model_id)
     eqs = derive(model.graph)
     code = compile_equations(eqs)
-    groups = _power_groups(model, eqs)
-    powers = compile_source(generate_source(eqs, 'powers', list(groups.values()),
-                                            result='array'), 'powers')
-    return Derived(eqs, code.rhs, code.jac, code.bonds, code.energy, powers, tuple(groups))
+    names, matrix = _power_groups(model)
+    return Derived(eqs, code.rhs, code.jac, code.bonds, code.energy, matrix, names)
 
 
 def _structure(model: Model) -> tuple[str, ...]:
@@ -114,11 +146,21 @@ class Plant:
                 self._stance_idx[leg] = idx_in[f'stance_{leg}']
                 upper = next(p for p in model.parts if model.leg_of(p.joint) == leg)
                 self._upper_idx[leg] = idx_st[upper.angle]
-            self._body_idx = [idx_st[n] for n in ('x', 'y', 'psi', 'p_body_u_inertia',
-                                                  'p_body_v_inertia', 'p_body_w_inertia')]
+        gp = model.graph.parameters
+        if model.spatial:
+            self._pose_idx = [idx_st[n] for n in ('x', 'y', 'z', 'qw', 'qx', 'qy', 'qz')]
+            self._twist_idx = [idx_st[f'p_body_{k}_inertia'] for k in
+                               ('vx', 'vy', 'vz', 'wx', 'wy', 'wz')]
+            self._twist_scale = 1.0 / np.array([gp['M_total']] * 3 + [gp['I_bx'], gp['I_by'],
+                                                                      gp['I_bz']])
+        elif model.walking:
+            self._pose_idx = [idx_st[n] for n in ('x', 'y', 'psi')]
+            self._twist_idx = [idx_st[f'p_body_{k}_inertia'] for k in ('u', 'v', 'w')]
+            self._twist_scale = 1.0 / np.array([gp['M_b'], gp['M_b'], gp['I_b']])
+        self._state_index = idx_st
         self._traction_bonds = {
             leg: tuple(model.graph.bonds_of(f'{leg}_traction_{axis}')[0].index
-                       for axis in ('t', 'n')) for leg in self.contacts}
+                       for axis in model.traction_axes) for leg in self.contacts}
         self.power_names = self.derived.power_names
         self.method = method
         self._solver_options = dict(solver_options or {})
@@ -140,6 +182,9 @@ class Plant:
             upper, lower = (i for i, p in enumerate(self.model.parts)
                             if self.model.leg_of(p.joint) == leg)
             y[k] = angles[upper] - angles[lower]
+        by_joint = dict(zip(self.model.joints, angles.tolist()))
+        for name, value in self.model.initial_values(by_joint).items():
+            y[self._state_index[name]] = value
         self.u[:] = 0.0
         for leg, contact in self.contacts.items():
             contact.reset(y[self._upper_idx[leg]], stance=True)
@@ -182,7 +227,12 @@ class Plant:
         for _ in range(n):
             if not self._powers_fresh:
                 self._powers = powers(solver.t, solver.y, u, P)
-            solver.step()
+            try:
+                solver.step()
+            except (FloatingPointError, OverflowError, np.linalg.LinAlgError) as exc:
+                raise SimulationError(
+                    f'{self.model.id}: integration failed at t = {solver.t:.4f} s with a'
+                    f' {self._step * 1e3:g} ms {self.method} step ({exc})') from None
             new = powers(solver.t, solver.y, u, P)
             self.energies += 0.5 * h * (self._powers + new)
             self._powers = new
@@ -231,16 +281,39 @@ class Plant:
         """Each leg's contact state."""
         return {leg: c.stance for leg, c in self.contacts.items()}
 
-    def body_state(self) -> np.ndarray:
-        """World pose x, y, ψ and body-frame velocities u, v, ω; shape (6,)."""
+    def pose(self) -> np.ndarray:
+        """Body pose in ``odom``: x, y, z [m] and orientation quaternion w, x, y, z; shape (7,)."""
+        if not self.model.walking:
+            return np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+        s = self.solver.y[self._pose_idx]
+        if self.model.spatial:
+            return s / np.r_[1.0, 1.0, 1.0, np.full(4, np.linalg.norm(s[3:]))]
+        half = 0.5 * s[2]
+        return np.array([s[0], s[1], 0.0, math.cos(half), 0.0, 0.0, math.sin(half)])
+
+    def twist(self) -> np.ndarray:
+        """Body-frame linear [m/s] and angular [rad/s] velocity (x, y, z each); shape (6,)."""
         if not self.model.walking:
             return np.zeros(6)
-        s = self.solver.y[self._body_idx]
-        mass, yaw = self.model.parameters['M_b'], self.model.parameters['I_b']
-        return np.array([s[0], s[1], s[2], s[3] / mass, s[4] / mass, s[5] / yaw])
+        v = self.solver.y[self._twist_idx] * self._twist_scale
+        if self.model.spatial:
+            return v
+        return np.array([v[0], v[1], 0.0, 0.0, 0.0, v[2]])
+
+    def body_state(self) -> np.ndarray:
+        """Planar summary: world x, y, heading ψ and body-frame u, v, yaw rate; shape (6,)."""
+        p, tw = self.pose(), self.twist()
+        qw, qx, qy, qz = p[3:]
+        yaw = math.atan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
+        if not self.model.spatial:
+            yaw = float(self.solver.y[self._pose_idx[2]]) if self.model.walking else 0.0
+        return np.array([p[0], p[1], yaw, tw[0], tw[1], tw[5]])
 
     def traction(self) -> dict[str, tuple[float, float, float, float]]:
-        """Per leg: traction force on the foot (tangential, normal) [N] and slip (t, n) [m/s]."""
+        """
+        Per leg: traction force on the foot [N] and slip [m/s], each along the model's two
+        traction axes (the leg plane's tangential and normal axes; world x and y in 3D).
+        """
         efforts, flows = self.bond_values()
         out = {}
         for leg, (bt, bn) in self._traction_bonds.items():
@@ -257,7 +330,7 @@ class Plant:
         power.
         """
         p = self.powers()
-        source = sum(v for k, v in p.items() if k.startswith('drive_'))
+        source = sum(v for k, v in p.items() if k.startswith(('drive_', 'source_')))
         dissipated = sum(v for k, v in p.items() if k.startswith('dissipated_'))
         scale = max(abs(source), abs(p['storage']), abs(dissipated), 1e-12)
         return abs(source - p['storage'] - dissipated) / scale

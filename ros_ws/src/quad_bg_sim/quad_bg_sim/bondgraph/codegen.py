@@ -1,15 +1,27 @@
 """
 Straight-line code for derived equations, generated once per model.
 
-sympy's common-subexpression elimination turns the state rates, their Jacobian and every bond's
-effort and flow into flat Python functions of floats (``math`` functions, no graph walk, no
-sympy at run time). Arguments: ``t`` (float), ``y`` (states), ``u`` (inputs), ``P``
+* ``rhs``: sympy's common-subexpression elimination turns the state rates into a flat program of
+  float operations (``math`` functions, no graph walk, no sympy at run time).
+* ``jac``: the analytic Jacobian by forward-mode differentiation of that same program, line by
+  line (each line's partial derivatives are small expressions), keeping only the non-zero
+  entries. Differentiating the fully substituted rates instead grows with the square of the
+  model and took minutes for the 3D quadruped.
+* ``bonds``: every bond's effort and flow, from the causal definitions in dependency order
+  (copies through junctions become aliases, not lines).
+
+Arguments of every generated function: ``t`` (float), ``y`` (states), ``u`` (inputs), ``P``
 (parameters), each an ndarray or sequence of floats in the order of
-:class:`~.equations.StateEquations`.
+:class:`~.equations.StateEquations`. Generated sources are cached on disk (see
+:func:`cache_dir`), keyed by the graph's structure, so a model is generated once per machine.
 """
 
 from dataclasses import dataclass
+import hashlib
+import json
 import math
+import os
+from pathlib import Path
 from typing import Callable, Sequence
 
 import numpy as np
@@ -18,10 +30,17 @@ from sympy.printing.pycode import PythonCodePrinter
 
 from .equations import StateEquations, T
 
+# Bump when the generated code changes, so old cache entries are not used.
+CODE_VERSION = 3
+
 
 class _Printer(PythonCodePrinter):
     def _print_Symbol(self, expr):  # noqa: N802 (sympy printer hook)
         return self._names.get(expr, super()._print_Symbol(expr))
+
+    def _print_DiracDelta(self, expr):  # noqa: N802
+        # Only ever met as the derivative of a switch (heaviside): zero almost everywhere.
+        return '0.0'
 
     def _print_sign(self, expr):  # noqa: N802
         a = self._print(expr.args[0])
@@ -48,6 +67,19 @@ def _argument_names(eqs: StateEquations) -> tuple[dict[sp.Symbol, str], list[str
     return names, header
 
 
+def _program(eqs: StateEquations, fname: str, lines: Sequence[tuple[sp.Symbol, sp.Expr]],
+             outputs: Sequence[sp.Expr], result: str) -> str:
+    names, header = _argument_names(eqs)
+    printer = _printer(names)
+    out = [f'def {fname}(t, y, u, P):'] + header
+    for tmp, expr in lines:
+        names.setdefault(tmp, str(tmp))
+        out.append(f'    {names[tmp]} = {printer.doprint(expr)}')
+    body = ', '.join(printer.doprint(sp.Float(r) if r.is_Number else r) for r in outputs)
+    out.append(f'    return _array([{body}])' if result == 'array' else f'    return [{body}]')
+    return '\n'.join(out) + '\n'
+
+
 def generate_source(eqs: StateEquations, fname: str, exprs: Sequence[sp.Expr],
                     result: str = 'list') -> str:
     """
@@ -55,20 +87,67 @@ def generate_source(eqs: StateEquations, fname: str, exprs: Sequence[sp.Expr],
 
     :param result: ``'list'`` (a list of floats) or ``'array'`` (a numpy float array).
     """
-    names, header = _argument_names(eqs)
-    replacements, reduced = sp.cse(list(exprs), symbols=sp.numbered_symbols('_c'),
-                                   optimizations='basic')
-    printer = _printer(names)
-    lines = [f'def {fname}(t, y, u, P):'] + header
-    for tmp, expr in replacements:
-        names[tmp] = str(tmp)
-        lines.append(f'    {tmp} = {printer.doprint(expr)}')
-    body = ', '.join(printer.doprint(sp.Float(r) if r.is_Number else r) for r in reduced)
-    if result == 'array':
-        lines.append(f'    return _array([{body}])')
-    else:
-        lines.append(f'    return [{body}]')
-    return '\n'.join(lines) + '\n'
+    lines, reduced = sp.cse(list(exprs), symbols=sp.numbered_symbols('_c'),
+                            optimizations='basic')
+    return _program(eqs, fname, lines, reduced, result)
+
+
+def _rhs_and_jacobian(eqs: StateEquations) -> tuple[str, str, list[int]]:
+    """Rate program by CSE and its forward-mode derivative; the Jacobian's flat indices."""
+    n = len(eqs.states)
+    sym = eqs.symbols
+    lines, reduced = sp.cse(list(eqs.rates), symbols=sp.numbered_symbols('_c'),
+                            optimizations='basic')
+    rhs = _program(eqs, 'rhs', lines, reduced, 'array')
+    grad: dict[sp.Symbol, dict[int, sp.Expr]] = {
+        sym[s]: {j: sp.Integer(1)} for j, s in enumerate(eqs.states)}
+
+    def gradient(expr: sp.Expr) -> dict[int, sp.Expr]:
+        out: dict[int, sp.Expr] = {}
+        for s in expr.free_symbols:
+            gs = grad.get(s)
+            if not gs:
+                continue
+            d = sp.diff(expr, s)
+            if d == 0:
+                continue
+            for j, v in gs.items():
+                out[j] = out.get(j, sp.Integer(0)) + d * v
+        return out
+
+    jac_lines: list[tuple[sp.Symbol, sp.Expr]] = []
+    for tmp, expr in lines:
+        jac_lines.append((tmp, expr))
+        named = {}
+        for j, v in gradient(expr).items():
+            if v.is_Number or v.is_Symbol:
+                named[j] = v
+            else:
+                d_tmp = sp.Symbol(f'_d{tmp}_{j}')
+                jac_lines.append((d_tmp, v))
+                named[j] = d_tmp
+        grad[tmp] = named
+    flat, values = [], []
+    for i, out in enumerate(reduced):
+        for j, v in sorted(gradient(out).items()):
+            flat.append(i * n + j)
+            values.append(v)
+    return rhs, _program(eqs, '_jac_values', jac_lines, values, 'list'), flat
+
+
+def _bond_program(eqs: StateEquations) -> str:
+    """All bond values from the causal definitions in dependency order, copies aliased."""
+    alias: dict[sp.Symbol, sp.Expr] = {}
+    lines = []
+    for var, definition in eqs.sequence:
+        expr = definition.xreplace(alias)
+        if expr.is_Symbol or expr.is_Number or (-expr).is_Symbol:
+            alias[var] = expr
+        else:
+            lines.append((var, expr))
+    n = len(eqs.graph.bonds)
+    outputs = [sp.Symbol(f'{k}{i}', real=True) for k in 'ef' for i in range(n)]
+    return _program(eqs, 'bonds', lines, [v.xreplace(alias) for v in outputs], 'array')
 
 
 def _floats(values):
@@ -81,6 +160,34 @@ def compile_source(source: str, fname: str) -> Callable:
     namespace = {'math': math, '_array': np.array, '_floats': _floats}
     exec(compile(source, f'<generated {fname}>', 'exec'), namespace)  # noqa: S102
     return namespace[fname]
+
+
+def cache_dir() -> Path | None:
+    """
+    Where generated code is cached: ``$QUAD_BG_SIM_CACHE``, else ``~/.cache/quad_bg_sim``.
+
+    Setting ``QUAD_BG_SIM_CACHE`` to an empty string disables the cache.
+    """
+    value = os.environ.get('QUAD_BG_SIM_CACHE')
+    if value == '':
+        return None
+    return Path(value) if value else Path.home() / '.cache' / 'quad_bg_sim'
+
+
+def structure_key(eqs: StateEquations) -> str:
+    """Hash of everything the generated code depends on (not the parameter values)."""
+    g = eqs.graph
+    doc = {
+        'version': CODE_VERSION,
+        'elements': [(e.kind, e.name, sorted((k, str(v)) for k, v in e.params.items()))
+                     for e in g.elements.values()],
+        'bonds': [(b.tail, b.head) for b in g.bonds],
+        'states': [(s.name, s.rate) for s in g.signal_states.values()],
+        'integrals': [(e.name, e.integral) for e in g.elements.values() if e.integral],
+        'inputs': list(g.inputs),
+        'parameters': list(g.parameters),
+    }
+    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:24]
 
 
 @dataclass
@@ -102,32 +209,47 @@ class CompiledEquations:
     n_bonds: int
 
 
+def _generate(eqs: StateEquations) -> dict:
+    rhs, jac, flat = _rhs_and_jacobian(eqs)
+    return {'rhs': rhs, 'jac': jac, 'flat': flat, 'bonds': _bond_program(eqs),
+            'energy': generate_source(eqs, 'energy', [eqs.energy])}
+
+
+def _load_or_generate(eqs: StateEquations) -> dict:
+    folder = cache_dir()
+    path = folder / f'{eqs.graph.name}-{structure_key(eqs)}.json' if folder else None
+    if path is not None and path.exists():
+        try:
+            return json.loads(path.read_text())
+        except (OSError, ValueError):
+            pass  # a damaged entry is regenerated below
+    code = _generate(eqs)
+    if path is not None:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(f'.{os.getpid()}.tmp')
+            tmp.write_text(json.dumps(code))
+            tmp.replace(path)   # atomic: concurrent processes never read half a file
+        except OSError:
+            pass  # an unwritable cache only costs the generation time next run
+    return code
+
+
 def compile_equations(eqs: StateEquations) -> CompiledEquations:
-    """Generate and compile the rate, Jacobian, bond-value and energy functions."""
+    """Generate (or load from the cache) and compile the model's functions."""
+    code = _load_or_generate(eqs)
     n = len(eqs.states)
-    sym = eqs.symbols
-    ys = [sym[s] for s in eqs.states]
-    rhs_src = generate_source(eqs, 'rhs', eqs.rates, result='array')
-    entries = []
-    for i, rate in enumerate(eqs.rates):
-        for j, y in enumerate(ys):
-            if y in rate.free_symbols:
-                d = sp.diff(rate, y)
-                if d != 0:
-                    entries.append((i * n + j, d))
-    flat = np.array([k for k, _ in entries], dtype=np.intp)
-    jac_values = compile_source(generate_source(eqs, '_jac_values', [d for _, d in entries]),
-                                '_jac_values')
+    jac_values = compile_source(code['jac'], '_jac_values')
+    flat = np.array(code['flat'], dtype=np.intp)
 
     def jac(t, y, u, P, _values=jac_values, _flat=flat, _n=n):
         out = np.zeros((_n, _n))
         out.flat[_flat] = _values(t, y, u, P)
         return out
 
-    bonds_src = generate_source(eqs, 'bonds', eqs.efforts + eqs.flows, result='array')
-    energy_src = generate_source(eqs, 'energy', [eqs.energy])
     return CompiledEquations(
-        rhs=compile_source(rhs_src, 'rhs'), jac=jac, bonds=compile_source(bonds_src, 'bonds'),
-        energy=compile_source(energy_src, 'energy'),
-        sources={'rhs': rhs_src, 'bonds': bonds_src, 'energy': energy_src},
+        rhs=compile_source(code['rhs'], 'rhs'), jac=jac,
+        bonds=compile_source(code['bonds'], 'bonds'),
+        energy=compile_source(code['energy'], 'energy'),
+        sources={k: code[k] for k in ('rhs', 'jac', 'bonds', 'energy')},
         n_states=n, n_bonds=len(eqs.graph.bonds))

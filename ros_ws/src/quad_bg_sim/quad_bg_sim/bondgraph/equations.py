@@ -28,6 +28,7 @@ _FUNCTIONS = {
     'atan': sp.atan, 'atan2': sp.atan2, 'sinh': sp.sinh, 'cosh': sp.cosh, 'tanh': sp.tanh,
     'asinh': sp.asinh, 'acosh': sp.acosh, 'atanh': sp.atanh,
     'exp': sp.exp, 'log': sp.log, 'sqrt': sp.sqrt, 'abs': sp.Abs, 'sign': sp.sign,
+    'heaviside': sp.Heaviside,
     'min': sp.Min, 'max': sp.Max, 'pi': sp.pi,
 }
 _PARSER_GLOBALS = {
@@ -227,8 +228,11 @@ def derive(graph: BondGraph) -> StateEquations:
             energy += p ** 2 / (2 * parse(el.params['inertia'], el, 'inertia'))
         elif el.kind == 'C':
             q = sym[f'q_{el.name}']
-            qq = sp.Dummy('q')
-            energy += sp.integrate(_c_law(el, qq, parse), (qq, 0, q))
+            if el.params.get('energy') is not None:
+                energy += parse(el.params['energy'], el, 'energy', {'q': q})
+            else:
+                qq = sp.Dummy('q')
+                energy += sp.integrate(_c_law(el, qq, parse), (qq, 0, q))
     return StateEquations(
         graph=graph, causality=causality, states=states, state_kinds=kinds, initial=initial,
         inputs=list(graph.inputs), parameters=list(graph.parameters), rates=rate_list,

@@ -8,7 +8,9 @@ whose head they are) and give it out at port 2 (the bond whose tail they are).
 Element parameters are numbers, names of graph parameters, or expressions (strings parsed by
 sympy) in the graph's symbols: states (``p_<I element>``, ``q_<C element>``, integrals of flow
 sensors and signal states), inputs, parameters and the time ``t``. Constitutive laws of R and C
-elements are expressions in the port variable (``f`` or ``e`` for R, ``q`` for C).
+elements are expressions in the port variable (``f`` or ``e`` for R, ``q`` for C); a C with a
+nonlinear law may give its stored ``energy`` (an expression in ``q``, the integral of its law)
+where sympy cannot integrate the law.
 """
 
 from dataclasses import dataclass, field
@@ -37,7 +39,7 @@ _REQUIRED: dict[str, tuple[tuple[str, ...], ...]] = {
 }
 _OPTIONAL = {'role', 'initial', 'integral', 'label'}
 _ALLOWED: dict[str, set[str]] = {
-    'Se': {'effort'}, 'Sf': {'flow'}, 'C': {'k', 'c', 'effort_law'}, 'I': {'inertia'},
+    'Se': {'effort'}, 'Sf': {'flow'}, 'C': {'k', 'c', 'effort_law', 'energy'}, 'I': {'inertia'},
     'R': {'r', 'effort_law', 'flow_law'}, 'TF': {'modulus'}, 'GY': {'modulus'},
     'MTF': {'modulus'}, 'MGY': {'modulus'}, '0': set(), '1': set(), 'De': set(), 'Df': set(),
 }

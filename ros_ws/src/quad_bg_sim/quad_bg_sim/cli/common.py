@@ -1,13 +1,22 @@
 """What every command-line entry point shares: one-line errors instead of tracebacks."""
 
+import argparse
 import sys
 from typing import Callable, NoReturn
 
 from ..bondgraph.graph import BondGraphError
 from ..models.parameters import ParameterError
+from ..plant import SimulationError
 
 # Errors a user causes with bad input; anything else is a bug and keeps its traceback.
-USER_ERRORS = (BondGraphError, ParameterError, ValueError, OSError)
+USER_ERRORS = (BondGraphError, ParameterError, SimulationError, ValueError, OSError)
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line (no usage block), exit code 2."""
+
+    def error(self, message: str) -> NoReturn:
+        fail(self.prog, f'{message} (see --help)')
 
 
 def fail(prog: str, message: str, code: int = 2) -> NoReturn:

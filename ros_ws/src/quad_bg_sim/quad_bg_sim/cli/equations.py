@@ -1,17 +1,16 @@
 """``equations``: print a model's derived state equations and draw its bond graph."""
 
-import argparse
 import sys
 
-from .common import guarded
+from .common import guarded, OneLineParser
 from ..bondgraph.equations import derive
 from ..bondgraph.export import equations_latex, equations_text, write_dot
 from ..bondgraph.loader import load_graph
 from ..models import build_model, MODELS
 
 
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+def _parser() -> OneLineParser:
+    p = OneLineParser(
         prog='equations', description='Derive and print the state equations of a bond graph.')
     src = p.add_mutually_exclusive_group()
     src.add_argument('--model', default='leg', choices=sorted(MODELS),

@@ -1,18 +1,17 @@
 """``simulate``: run a model and its gait offline (no DDS) and print the run's metrics."""
 
-import argparse
 import json
 import sys
 
-from .common import guarded, parse_assignments
+from .common import guarded, OneLineParser, parse_assignments
 from ..bondgraph.integrate import DEFAULT_METHOD, METHODS
 from ..metrics import compute_metrics
 from ..models import MODELS
 from ..runner import run, RunConfig
 
 
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+def _parser() -> OneLineParser:
+    p = OneLineParser(
         prog='simulate',
         description='Simulate a model with its gait schedule and joint servo, offline and '
                     'deterministic, and print the run metrics.')

@@ -6,6 +6,7 @@ and observe it (joint order, current inputs, angle states, contact inputs, body 
 """
 
 from dataclasses import dataclass, field
+import math
 from pathlib import Path
 from typing import Callable, Mapping
 
@@ -14,10 +15,11 @@ import sympy as sp
 from .legs import add_two_link_leg, JointParts
 from .parameters import load_table, merge_tables, ParameterError
 from .planar import build_planar
+from .spatial import build_spatial, QUAD3D_LEGS
 from ..bondgraph import BondGraph
 
 # Parameters of the tables that are data for the record or for the plant, not graph symbols.
-_NOT_IN_GRAPH = {'C_m', 'lambda', 'hysteresis'}
+_NOT_IN_GRAPH = {'C_m', 'lambda', 'hysteresis', 'I_leg_xx', 'I_leg_zz'}
 
 
 @dataclass
@@ -44,6 +46,15 @@ class Model:
     knees: dict[str, str] = field(default_factory=dict)
     parameters: dict[str, float] = field(default_factory=dict)
     tables: tuple[str, ...] = ()
+    spatial: bool = False
+    # Axes of the feet's traction resistors: the leg plane (tangential, normal) of the planar
+    # models, the world's x and y for the 3D one.
+    traction_axes: tuple[str, str] = ('t', 'n')
+    initial_states: Callable[['Model', Mapping[str, float]], dict[str, float]] | None = None
+
+    def initial_values(self, angles: Mapping[str, float]) -> dict[str, float]:
+        """Initial values of the states that depend on the initial joint angles."""
+        return self.initial_states(self, angles) if self.initial_states else {}
 
     @property
     def joints(self) -> tuple[str, ...]:
@@ -93,6 +104,36 @@ def _planar(model_id: str, legs: dict, links_per_leg: int, description: str):
     return build
 
 
+def _standing_on_longest_legs(model: Model, angles: Mapping[str, float]) -> dict[str, float]:
+    # The body starts level, as high as its longest leg reaches: that foot touches the ground,
+    # the others hang above it (their heights are the suspensions' initial states).
+    p = model.parameters
+    half = p['L_leg'] / 2
+    reach = {leg: half * (math.cos(angles[f'{leg}_link1']) + math.cos(angles[f'{leg}_link2']))
+             for leg in model.legs}
+    z0 = p['h'] + max(reach.values())
+    values = {'z': z0}
+    for leg in model.legs:
+        values[f'q_{leg}_suspension'] = z0 - p['h'] - reach[leg]
+    return values
+
+
+def _quad3d(params: Mapping[str, float]) -> Model:
+    derived = {**params, 'M_total': params['M_b'] + 8 * params['m_link']}
+    g = _graph_with('quad3d', 'Three-dimensional quadruped (thesis §4.3)', derived)
+    parts = build_spatial(g)
+    hips, lengths = {}, {}
+    for leg, (_, (xh, yh, zh), _) in QUAD3D_LEGS.items():
+        hips[leg] = tuple(float(sp.sympify(e).subs(params)) for e in (xh, yh, zh))
+        for p in parts[leg]:
+            lengths[p.joint] = params['L_leg'] / 2
+    ordered = tuple(p for leg in QUAD3D_LEGS for p in parts[leg])
+    return Model('quad3d', g, tuple(QUAD3D_LEGS), ordered, walking=True, hips=hips,
+                 link_lengths=lengths, knees={leg: f'{leg}_knee_spring' for leg in QUAD3D_LEGS},
+                 spatial=True, initial_states=_standing_on_longest_legs,
+                 traction_axes=('x', 'y'))
+
+
 _BIPED_LEGS = {'front': ('front', ('l1', '0'), True), 'rear': ('rear', ('-l2', '0'), False)}
 _QUAD_LEGS = {
     'front_left': ('front', ('l1', 'c'), True), 'front_right': ('front', ('l1', '-c'), True),
@@ -109,6 +150,7 @@ MODELS: dict[str, tuple[Callable[[Mapping[str, float]], Model], tuple[str, ...]]
               ('table_3_3_planar.yaml', 'planar_contact.yaml')),
     'quad': (_planar('quad', _QUAD_LEGS, 2, 'Planar quadruped (thesis §4.2)'),
              ('table_3_3_planar.yaml', 'planar_contact.yaml')),
+    'quad3d': (_quad3d, ('table_4_6_quad3d.yaml', 'quad3d_contact.yaml')),
 }
 
 

@@ -1,0 +1,46 @@
+# Parameter defaults of the simulator node `sim` (quad_bg_sim/nodes/sim_node.py), in the ROS 2
+# parameter-file layout, so the same file also works as `--ros-args --params-file sim.yaml`.
+# The node reads this file for its defaults; `-p name:=value` overrides one. Every parameter is
+# described (with its range) in the node's ParameterDescriptor.
+sim:
+  ros__parameters:
+    # Model id: leg, biped_single, biped or quad.
+    model: quad
+    # Not set by default (a parameter file cannot hold an empty list):
+    #   params_files: ['table.yaml', ...]   parameter tables replacing the model's own
+    #   parameter_overrides: ['mu_f=0.5']    single parameter values, NAME=VALUE
+    #   initial_angles: [0.1, ...]           rad, joint order; replaces initial_gait's pose
+    # Integrator (a key of quad_bg_sim.bondgraph.integrate.METHODS).
+    method: ros2
+    # s. The offline runner's step, so a lockstep run reproduces it exactly.
+    physics_step: 0.001
+    # Hz of joint_states, odom, clock, foot_contacts, motor_power and energy; the period must be a
+    # whole number of physics steps. 500 Hz = the offline runner's 2 ms control period.
+    publish_rate: 500.0
+    # Hz (wall clock) of robot_markers; 0 = no markers.
+    marker_rate: 30.0
+    # 1.0 = wall clock; > 1 faster, < 1 slower; 0 = lockstep (publish a state, wait for the
+    # motor_currents that answers it, step).
+    real_time_factor: 1.0
+    # Gait whose starting pose the joints start in ('' = the model's default gait).
+    initial_gait: ''
+    # Hold the clock at t = 0 (re-publishing the initial state at 10 Hz) until the first valid
+    # motor_currents arrives, so the gait starts at its t = 0 as in the offline runner.
+    wait_for_commands: true
+    # s. No valid motor_currents for this long (wall or simulation time, whichever first) ->
+    # currents zero (one warning), back to normal (one info) when commands resume.
+    watchdog_timeout: 0.2
+    # A. Commands beyond it are clamped (with a throttled warning). The servo's own limit
+    # (quad_gait config/servo.yaml) is the same, so a healthy gait node is never clamped.
+    current_limit: 40000.0
+    # s of simulation time. A command answering a state older than this (by its stamp label)
+    # is stale and rejected.
+    command_max_age: 0.02
+    # s of simulation time to run, then write the files and exit; 0 = until stopped.
+    duration: 0.0
+    # Files written on shutdown ('' = not written): the run metrics (the JSON object of
+    # `simulate --json`) and the run record (.npz, read by quad_bg_sim.conversions.load_record).
+    metrics_file: ''
+    record_file: ''
+    # s of simulation time kept in the run record (500 samples/s); later samples are dropped.
+    record_duration: 600.0

@@ -1,0 +1,80 @@
+"""``compare``: run several gaits offline and write their comparison (table, metrics, figures)."""
+
+import argparse
+import sys
+from typing import NoReturn
+
+from quad_bg_sim.cli.common import guarded
+from quad_bg_sim.models import MODELS
+
+from ..compare import (check_output_dir, offline_configs, parse_gaits, run_offline,
+                       write_comparison)
+
+PROG = 'compare'
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors on one line (no usage block), exit status 2."""
+
+    def error(self, message: str) -> NoReturn:
+        print(f'{self.prog}: error: {message} (see --help)', file=sys.stderr)
+        raise SystemExit(2)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = _Parser(
+        prog=PROG,
+        description='Compare gaits: run each one offline (no DDS, deterministic) and write '
+                    'DIR/comparison.md, DIR/metrics.json and PNG figures (body x, x-y path, '
+                    'link angles per gait); the table is printed too.')
+    p.add_argument('bags', nargs='*', metavar='BAG', help=argparse.SUPPRESS)
+    p.add_argument('--offline', action='store_true', help='simulate the gaits offline')
+    p.add_argument('--gaits', default='trot,pace,bound,amble',
+                   help='comma-separated gait names (default trot,pace,bound,amble)')
+    p.add_argument('--model', default='quad', help=f"model id: {', '.join(MODELS)} (quad)")
+    p.add_argument('--duration', type=float, default=10.0, help='simulated seconds (10)')
+    p.add_argument('--step', type=float, default=1e-3, help='physics step, s (0.001)')
+    p.add_argument('--control-period', type=float, default=2e-3,
+                   help='servo period, s, a multiple of the step (0.002)')
+    p.add_argument('--out', required=True, metavar='DIR', help='output directory')
+    p.add_argument('--quiet', action='store_true', help='no progress on stderr')
+    return p
+
+
+def _progress(index: int, count: int, label: str, fraction: float) -> None:
+    done = (index + fraction) / count
+    print(f'\r{PROG}: run {index + 1}/{count} {label}: {fraction * 100:5.1f} %'
+          f' (all runs {done * 100:5.1f} %)', end='', file=sys.stderr, flush=True)
+    if fraction >= 1.0:
+        print(file=sys.stderr, flush=True)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+
+    def body() -> int:
+        if args.bags:
+            raise ValueError(f"comparing bags ('{args.bags[0]}') is not available yet;"
+                             ' use --offline')
+        if not args.offline:
+            raise ValueError('nothing to compare: give --offline')
+        # Every input is checked before the first run, so a typo costs no simulation time.
+        configs = offline_configs(parse_gaits(args.gaits), model=args.model,
+                                  duration=args.duration, physics_step=args.step,
+                                  control_period=args.control_period)
+        out = check_output_dir(args.out)
+        records = run_offline(configs, None if args.quiet else _progress)
+        result = write_comparison(records, out)
+        print(result.table)
+        for difference in result.differences:
+            print(f'{PROG}: warning: runs differ in {difference.describe()}', file=sys.stderr)
+        if not args.quiet:
+            print(f'{PROG}: wrote {result.files["table"]} and {len(result.files) - 1} more files'
+                  f' in {out}', file=sys.stderr)
+        return 0
+
+    return guarded(PROG, body)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
