@@ -26,6 +26,12 @@ setup(
     entry_points={
         'console_scripts': [
             'schedule = quad_gait.cli.schedule:main',
+            'gait = quad_gait.nodes.gait_node:main',
+            'trot = quad_gait.nodes.gait_node:trot_main',
+            'pace = quad_gait.nodes.gait_node:pace_main',
+            'bound = quad_gait.nodes.gait_node:bound_main',
+            'amble = quad_gait.nodes.gait_node:amble_main',
+            'walk = quad_gait.nodes.gait_node:walk_main',
         ],
     },
 )

@@ -25,7 +25,11 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-
+            'record = quad_msgs_tools.cli.record:main',
+            'play = quad_msgs_tools.cli.play:main',
+            'info = quad_msgs_tools.cli.info:main',
+            'repair = quad_msgs_tools.cli.repair:main',
+            'compare = quad_msgs_tools.cli.compare:main',
         ],
     },
 )

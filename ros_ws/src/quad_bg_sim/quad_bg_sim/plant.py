@@ -311,8 +311,10 @@ class Plant:
 
     def traction(self) -> dict[str, tuple[float, float, float, float]]:
         """
-        Per leg: traction force on the foot [N] and slip [m/s], each along the model's two
-        traction axes (the leg plane's tangential and normal axes; world x and y in 3D).
+        Return, per leg, the traction force on the foot [N] and the slip [m/s].
+
+        Each along the model's two traction axes (the leg plane's tangential and normal axes;
+        world x and y in 3D): (F_1, F_2, slip_1, slip_2).
         """
         efforts, flows = self.bond_values()
         out = {}

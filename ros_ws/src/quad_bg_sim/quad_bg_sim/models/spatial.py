@@ -175,7 +175,7 @@ def add_spatial_leg(g: BondGraph, leg: str, group: str, hip: tuple[str, str, str
 
 
 def _world_speed(axis: str, hip, leg: str, t1: str, t2: str) -> str:
-    """The foot's world velocity along ``axis`` as a state expression (for friction laws)."""
+    """Write the foot's world velocity along ``axis`` as a state expression (friction laws)."""
     half = 'L_leg/2'
     rx = f'({hip[0]} + {half}*sin({t1}) + {half}*sin({t2}))'
     ry = f'({hip[1]})'
