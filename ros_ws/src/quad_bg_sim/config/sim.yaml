@@ -27,12 +27,23 @@ sim:
     # Hold the clock at t = 0 (re-publishing the initial state at 10 Hz) until the first valid
     # motor_currents arrives, so the gait starts at its t = 0 as in the offline runner.
     wait_for_commands: true
+    # ... and until joint_states has at least this many subscribers (the gait node, a probe, a
+    # recorder: bringup --record sets 2) ...
+    wait_for_subscribers: 0
+    # ... and, when true, until every state topic (clock, joint_states, odom, foot_contacts,
+    # motor_power, energy) has a subscriber: bringup --record sets it, so that the bag holds
+    # every topic from the run's first state.
+    wait_for_all_topics: false
     # s. No valid motor_currents for this long (wall or simulation time, whichever first) ->
     # currents zero (one warning), back to normal (one info) when commands resume.
     watchdog_timeout: 0.2
     # A. Commands beyond it are clamped (with a throttled warning). The servo's own limit
     # (quad_gait config/servo.yaml) is the same, so a healthy gait node is never clamped.
     current_limit: 40000.0
+    # Fraction of a publish period a tick waits for the answer to the latest state when it is
+    # late, before applying the command held (real-time modes; lockstep always waits). The
+    # publish instants may slip by up to this much; the deadlines themselves do not drift.
+    command_grace: 0.5
     # s of simulation time. A command answering a state older than this (by its stamp label)
     # is stale and rejected.
     command_max_age: 0.02

@@ -1,0 +1,807 @@
+"""
+Simulator node ``sim``: the plant stepped in real time (or lockstep) behind ROS 2 topics.
+
+The loop is the offline runner's (quad_bg_sim/runner.py) with DDS between plant and servo: at
+every publish tick the node applies the motor currents it holds, advances the plant by the
+publish period (a whole number of physics steps) and publishes the new state, stamped with
+simulation time. The gait node answers each ``joint_states``; with the answer in before the
+next tick (or in lockstep, always) the run is the offline run.
+
+Threads: physics, paced by absolute deadlines on ``time.monotonic()`` (no drift: deadline k is
+anchor + k period / real_time_factor; more than 50 ms behind, the deadlines are re-anchored
+with a warning rather than caught up in a burst); a TopicPump that waits on the two high-rate
+subscriptions and takes every message as it arrives; an executor spinning continuously for the
+services and the parameter services. Real-time modes: when the answer to the latest state is
+late, a tick waits for it up to ``command_grace`` of the period (only the slack the tick does
+not need). Lockstep (``real_time_factor`` 0): every tick waits for the answer to the state
+before it (up to the watchdog timeout; with the watchdog tripped it runs at real time until
+commands resume). With ``wait_for_commands`` the clock holds at t = 0 until the first valid
+command arrives (the state t = 0 is re-published at 10 Hz meanwhile, so a bag may hold it more
+than once), so the gait starts at its t = 0 as offline.
+
+Published topics (relative names; rate = ``publish_rate``, 500 Hz by default, unless noted):
+
+- ``clock`` (rosgraph_msgs/Clock): simulation time, once per tick.
+- ``joint_states`` (sensor_msgs/JointState): ``name`` = the model's joints in motor order,
+  ``position`` = absolute link angle from the vertical [rad, positive forward], ``velocity``
+  [rad/s], ``effort`` = motor torque at the gyrator [N m].
+- ``odom`` (nav_msgs/Odometry): frame ``odom``, child ``base_link``; pose (planar models:
+  x, y, yaw, with z = 0; quad3d: full 3D) and the body-frame twist (planar: u, v, yaw rate);
+  covariances zero (ground truth). The leg model has no body: pose and twist stay zero.
+- ``foot_contacts`` (std_msgs/Float64MultiArray, walking models only): per leg, labels
+  ``<leg>/stance`` (1 stance, 0 swing), ``<leg>/F_t``, ``<leg>/F_n`` (traction on the foot,
+  tangential and normal, N), ``<leg>/slip_t``, ``<leg>/slip_n`` (foot slip velocity, m/s);
+  quad3d's axes are the world's: ``F_x``, ``F_y``, ``slip_x``, ``slip_y``.
+- ``motor_power`` (std_msgs/Float64MultiArray): labels = joints; electrical power each motor
+  drive delivers (V i at its source bond), W.
+- ``energy`` (std_msgs/Float64MultiArray): cumulative energies since the start (or last
+  reset), J, labelled by plant group (``drive_<joint>``, ``mechanical``,
+  ``dissipated_<role>``, ``storage``), then ``stored_change`` (J) and
+  ``power_balance_residual`` (relative, -).
+- ``robot_markers`` (visualization_msgs/MarkerArray, ``marker_rate`` Hz of wall time, 30):
+  body box, links, feet (green stance, orange swing) in ``odom``: RViz or Foxglove show the
+  robot with no TF tree.
+- ``robot_description`` (std_msgs/String, transient local, once): URDF of the model
+  (quad_bg_sim/urdf.py).
+
+Labelled arrays: ``layout.dim[i].label`` names ``data[i]`` (size 1, stride 1); see
+quad_bg_sim/conversions.py.
+
+Subscribed: ``motor_currents`` (std_msgs/Float64MultiArray, A, joint order; labels = joints or
+none; an optional last dimension labelled ``stamp=<sec>.<nanosec>`` names the joint_states
+answered) and ``joint_references`` (sensor_msgs/JointState from the gait node, for the run
+record's reference column; only when ``metrics_file`` or ``record_file`` is set, as the record
+is kept only then). Services: ``reset`` (std_srvs/Trigger: back to t = 0 and the
+initial pose, the run record restarts) and ``pause`` (std_srvs/SetBool: true pauses the clock
+and all publishing, false resumes).
+
+Commands are held zero-order; the rules for bad ones (rejected or clamped, a throttled one-line
+warning per kind) and the watchdog are quad_bg_sim.conversions.CommandGate's. An integrator
+failure resets to the initial state with an error (three in a row, each within 1 s of the
+reset: the run ends, or without ``duration`` the node pauses). On shutdown (SIGINT, SIGTERM or
+the end of ``duration``) the node writes ``metrics_file`` (the ``simulate --json`` object plus
+a ``sim_node`` section of timing and command figures) and ``record_file``.
+"""
+
+from collections import OrderedDict
+from dataclasses import dataclass
+import gc
+import json
+import math
+from pathlib import Path
+import queue
+import signal
+import sys
+import threading
+import time
+import traceback
+from typing import Any
+
+from nav_msgs.msg import Odometry
+import numpy as np
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, String
+from std_srvs.srv import SetBool, Trigger
+from visualization_msgs.msg import MarkerArray
+
+from quad_gait.gaits import load_gaits
+from quad_gait.nodes import (declare_parameters, fail, node_defaults, ParameterSpec,
+                             PumpedCallbackGroup, TopicPump)
+
+from .. import conversions as cv
+from ..bondgraph.integrate import METHODS
+from ..cli.common import parse_assignments, USER_ERRORS
+from ..config import config_path
+from ..metrics import compute_metrics
+from ..models import build_model, MODELS
+from ..plant import Plant
+from ..record import RunRecord
+from ..runner import DEFAULT_GAIT, resolve_gait
+from ..urdf import urdf_from_model
+
+DEFAULTS_FILE = 'sim.yaml'
+NODE_NAME = 'sim'
+# Wall seconds between two re-publications of the initial state while waiting for commands.
+WAITING_REPUBLISH = 0.1
+# Falling further behind than this (wall s, or 10 periods if longer) re-anchors the deadlines
+# instead of bursting to catch up (a burst would flood the gait node with states).
+MAX_LAG = 0.05
+# s. Python hands the GIL to a waiting thread after this long (default 5 ms): the pump thread
+# must not wait for the physics thread's tick to finish before it takes a command.
+SWITCH_INTERVAL = 1e-3
+# Throttle period of repeated warnings, s.
+WARN_PERIOD = 5.0
+# After this many integrator failures, each within FAILURE_WINDOW_NS of the reset that
+# followed the previous one, the node stops retrying (ends the run, or pauses).
+MAX_FAILURES_IN_A_ROW = 3
+FAILURE_WINDOW_NS = 1_000_000_000
+
+SPECS = (
+    ParameterSpec('model', 'string', f'model id ({", ".join(MODELS)})'),
+    ParameterSpec('params_files', 'string_array',
+                  "parameter tables replacing the model's own", optional=True),
+    ParameterSpec('parameter_overrides', 'string_array',
+                  'single parameter values, NAME=VALUE', optional=True),
+    ParameterSpec('method', 'string', f'integrator ({", ".join(METHODS)})'),
+    ParameterSpec('physics_step', 'double', 'integrator step, s', 1e-5, 0.01),
+    ParameterSpec('publish_rate', 'double',
+                  'state topics per second, Hz; the period is a whole number of physics steps',
+                  1.0, 5000.0),
+    ParameterSpec('marker_rate', 'double', 'robot_markers per wall second, Hz; 0 = none',
+                  0.0, 200.0),
+    ParameterSpec('real_time_factor', 'double',
+                  'simulated s per wall s; 0 = lockstep with the motor_currents', 0.0, 1000.0),
+    ParameterSpec('initial_gait', 'string',
+                  "gait whose starting pose the joints start in; '' = the model's default"),
+    ParameterSpec('initial_angles', 'double_array',
+                  "initial link angles, rad, joint order (replaces initial_gait's pose)",
+                  optional=True),
+    ParameterSpec('wait_for_commands', 'bool',
+                  'hold the clock at t = 0 until the first valid motor_currents'),
+    ParameterSpec('wait_for_subscribers', 'integer',
+                  'and until joint_states has this many subscribers (gait node, recorder, ...)',
+                  0, 100),
+    ParameterSpec('wait_for_all_topics', 'bool',
+                  'and until every state topic has a subscriber (a recorder records them all)'),
+    ParameterSpec('watchdog_timeout', 'double',
+                  'no valid command for this long (wall or sim time) -> zero currents, s',
+                  1e-3, 60.0),
+    ParameterSpec('current_limit', 'double', 'commands beyond this magnitude are clamped, A',
+                  1e-6, 1e12),
+    ParameterSpec('command_grace', 'double',
+                  'fraction of a period a tick waits for the answer to the latest state',
+                  0.0, 1.0),
+    ParameterSpec('command_max_age', 'double',
+                  'a command answering a state older than this (sim time) is stale, s',
+                  0.0, 60.0),
+    ParameterSpec('duration', 'double',
+                  'simulated seconds to run, then write the files and exit; 0 = until stopped',
+                  0.0, 1e7),
+    ParameterSpec('metrics_file', 'string', "run metrics JSON written on shutdown; '' = none"),
+    ParameterSpec('record_file', 'string', "run record .npz written on shutdown; '' = none"),
+    ParameterSpec('record_duration', 'double', 'simulated seconds kept in the run record, s',
+                  0.0, 1e7),
+)
+
+
+@dataclass(frozen=True)
+class SimSettings:
+    """The simulator's parameters, read once (see :data:`SPECS` for their meaning)."""
+
+    model: str
+    params_files: tuple[str, ...] | None
+    overrides: dict[str, float]
+    method: str
+    physics_step: float
+    publish_rate: float
+    marker_rate: float
+    real_time_factor: float
+    initial_gait: str
+    initial_angles: tuple[float, ...] | None
+    wait_for_commands: bool
+    wait_for_subscribers: int
+    wait_for_all_topics: bool
+    watchdog_timeout: float
+    current_limit: float
+    command_grace: float
+    command_max_age: float
+    duration: float
+    metrics_file: str
+    record_file: str
+    record_duration: float
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per publish period."""
+        return int(round(1.0 / (self.publish_rate * self.physics_step)))
+
+    @property
+    def period_ns(self) -> int:
+        """Publish period in ns of simulation time."""
+        return cv.ns_of_time(self.substeps * self.physics_step)
+
+    @property
+    def lockstep(self) -> bool:
+        """Whether every step waits for the answer to the state before it."""
+        return self.real_time_factor == 0.0
+
+
+def settings_from(values: dict[str, Any]) -> SimSettings:
+    """
+    Check the declared parameter values together and build the settings.
+
+    :raises ValueError: one line naming the parameter.
+    """
+    if values['model'] not in MODELS:
+        raise ValueError(f"parameter model: unknown model '{values['model']}' (valid: "
+                         f"{', '.join(MODELS)})")
+    if values['method'] not in METHODS:
+        raise ValueError(f"parameter method: unknown integrator '{values['method']}' (valid: "
+                         f"{', '.join(METHODS)})")
+    step, rate = values['physics_step'], values['publish_rate']
+    ratio = 1.0 / (rate * step)
+    if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
+        raise ValueError(f'parameter publish_rate: {rate:g} Hz is not a whole number of physics'
+                         f' steps ({step:g} s) per period (period {1.0 / rate:g} s)')
+    files = tuple(f for f in (values['params_files'] or ()) if f) or None
+    try:
+        overrides = parse_assignments([a for a in (values['parameter_overrides'] or ()) if a])
+    except ValueError as exc:
+        raise ValueError(f'parameter parameter_overrides: {exc}'.replace('--set ', '')) from None
+    angles = values['initial_angles']
+    angles = tuple(float(a) for a in angles) if angles else None
+    if angles is not None and not all(math.isfinite(a) for a in angles):
+        raise ValueError(f'parameter initial_angles: not all finite: {list(angles)}')
+    return SimSettings(
+        model=values['model'], params_files=files, overrides=overrides,
+        method=values['method'], physics_step=step, publish_rate=rate,
+        marker_rate=values['marker_rate'], real_time_factor=values['real_time_factor'],
+        initial_gait=values['initial_gait'], initial_angles=angles,
+        wait_for_commands=values['wait_for_commands'],
+        wait_for_subscribers=values['wait_for_subscribers'],
+        wait_for_all_topics=values['wait_for_all_topics'],
+        watchdog_timeout=values['watchdog_timeout'], current_limit=values['current_limit'],
+        command_grace=values['command_grace'], command_max_age=values['command_max_age'],
+        duration=values['duration'],
+        metrics_file=values['metrics_file'], record_file=values['record_file'],
+        record_duration=values['record_duration'])
+
+
+def default_gait(model_id: str) -> str | None:
+    """Return the model's default gait: the runner's, else the first gait listing the model."""
+    if model_id in DEFAULT_GAIT:
+        return DEFAULT_GAIT[model_id]
+    return next((name for name, g in load_gaits().items() if model_id in g.models), None)
+
+
+class SimNode(Node):
+    """The simulator node (see the module docstring)."""
+
+    def __init__(self) -> None:
+        super().__init__(NODE_NAME)
+        defaults = node_defaults(config_path(DEFAULTS_FILE), NODE_NAME)
+        values = declare_parameters(self, SPECS, defaults)
+        s = self.settings = settings_from(values)
+        model = self.model = build_model(s.model, s.params_files, s.overrides)
+        gait = resolve_gait(model, s.initial_gait or default_gait(model.id))
+        if s.initial_angles is not None:
+            if len(s.initial_angles) != len(model.joints):
+                raise ValueError(f'parameter initial_angles: {len(s.initial_angles)} angles for '
+                                 f'{len(model.joints)} joints ({", ".join(model.joints)})')
+            self.initial_angles = np.array(s.initial_angles)
+        else:
+            self.initial_angles = gait.reference(0.0, model.joints)[0]
+        self.gait = gait
+        self.get_logger().info(f"deriving the equations of model '{model.id}'...")
+        wall = time.perf_counter()
+        self.plant = Plant(model, step=s.physics_step, method=s.method,
+                           initial_angles=self.initial_angles)
+        self.get_logger().info(f'ready in {time.perf_counter() - wall:.1f} s: {s.publish_rate:g}'
+                               f' Hz, {s.substeps} physics step(s) of {s.physics_step:g} s per '
+                               'period, ' + ('lockstep' if s.lockstep else
+                                             f'real-time factor {s.real_time_factor:g}'))
+        self.observer = cv.Observer(self.plant)
+        self.gate = cv.CommandGate(model.joints, s.current_limit, s.watchdog_timeout,
+                                   s.command_max_age)
+        self.throttle = cv.Throttle(WARN_PERIOD)
+        # The planar models have no height: draw them standing on their deepest foot.
+        lift = 0.0 if model.spatial else cv.hip_height(model, self.initial_angles)
+        self.markers = cv.MarkerBuilder(model, lift)
+        self.messages = cv.StateMessages(model.joints, self.observer.legs,
+                                         self.observer.traction_axes, self.plant.power_names)
+
+        state_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                               reliability=ReliabilityPolicy.RELIABLE)
+        command_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
+                                 reliability=ReliabilityPolicy.RELIABLE)
+        latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                             reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.pub_clock = self.create_publisher(Clock, 'clock', state_qos)
+        self.pub_joints = self.create_publisher(JointState, 'joint_states', state_qos)
+        self.pub_odom = self.create_publisher(Odometry, 'odom', state_qos)
+        self.pub_contacts = (self.create_publisher(Float64MultiArray, 'foot_contacts', state_qos)
+                             if model.walking else None)
+        self.pub_power = self.create_publisher(Float64MultiArray, 'motor_power', state_qos)
+        self.pub_energy = self.create_publisher(Float64MultiArray, 'energy', state_qos)
+        self.pub_markers = self.create_publisher(MarkerArray, 'robot_markers', 10)
+        self.pub_description = self.create_publisher(String, 'robot_description', latched)
+        # 500-1000 messages/s each: served by a TopicPump thread, not by the executor. The
+        # references only feed the run record, kept only when a file is to be written.
+        self.recording = bool(s.metrics_file or s.record_file)
+        pumped = PumpedCallbackGroup()
+        subscriptions = [self.create_subscription(
+            Float64MultiArray, 'motor_currents', self._on_command, command_qos,
+            callback_group=pumped)]
+        if self.recording:
+            subscriptions.append(self.create_subscription(
+                JointState, 'joint_references', self._on_reference, command_qos,
+                callback_group=pumped))
+        self.pump = TopicPump(self, subscriptions)
+        self.create_service(Trigger, 'reset', self._on_reset)
+        self.create_service(SetBool, 'pause', self._on_pause)
+        self.pub_description.publish(cv.description_msg(urdf_from_model(model)))
+        self._state_publishers = [p for p in (self.pub_clock, self.pub_joints, self.pub_odom,
+                                              self.pub_contacts, self.pub_power,
+                                              self.pub_energy) if p is not None]
+
+        self._requests: queue.Queue = queue.Queue()
+        self.stop_event = threading.Event()
+        self.finished = False
+        # Bounded, oldest first (stamps restart at 0 after a reset: prune by arrival, not value).
+        self._references: OrderedDict[int, np.ndarray] = OrderedDict()
+        self._latest_reference: np.ndarray | None = None
+        self._sent: OrderedDict[int, float] = OrderedDict()
+        self._last_markers = -math.inf
+        self.stats = {
+            'ticks': 0, 'overruns': 0, 'late_commands': 0, 'resets': 0,
+            'integrator_failures': 0, 'record_truncated': False,
+        }
+        self.wake_error = cv.Percentiles()
+        self.round_trip = cv.Percentiles()
+        self.command_to_state = cv.Percentiles()
+        self.tick_time = cv.Percentiles()
+        self._last_arrival = -math.inf
+        self._failures_in_a_row = 0
+        self._tick_estimate = 1e-3 / self.settings.publish_rate
+        self._new_record()
+        self._thread = threading.Thread(target=self._run, name='physics', daemon=True)
+
+    # -- record ---------------------------------------------------------------------------
+    def _new_record(self) -> None:
+        s = self.settings
+        per_second = 1.0 / (s.substeps * s.physics_step)
+        self._record_limit = int(round(s.record_duration * per_second)) + 1
+        n = min(self._record_limit, int(60 * per_second) + 1)
+        self.record = RunRecord.empty(self.model, self.gait.name if self.model.walking else None,
+                                      n, self.plant.power_names)
+        self.record.meta.update({
+            'physics_step_s': s.physics_step, 'control_period_s': s.substeps * s.physics_step,
+            'method': s.method, 'gait_description': self.gait.describe(),
+            'real_time_factor_requested': s.real_time_factor, 'source': 'sim node'})
+        self.samples = 0
+        self._run_wall = 0.0
+        self._run_start: float | None = None
+        self._run_wall0 = 0.0
+
+    def _store(self, obs: cv.Observation, currents: np.ndarray) -> None:
+        if not self.recording:
+            return
+        k = self.samples
+        if k >= len(self.record.t):
+            if k >= self._record_limit:
+                if not self.stats['record_truncated']:
+                    self.stats['record_truncated'] = True
+                    self.get_logger().warning(
+                        f'run record full ({self.settings.record_duration:g} s, parameter '
+                        'record_duration): later samples are not recorded')
+                return
+            self.record = cv.resized(self.record, min(2 * k, self._record_limit))
+        reference = self._references.get(obs.ns)
+        if reference is None:
+            # Before any reference arrives, the record holds the measured angles (error 0).
+            reference = self._latest_reference if self._latest_reference is not None \
+                else obs.theta
+        cv.store_sample(self.record, k, obs, reference, currents)
+        self.samples = k + 1
+
+    def run_record(self) -> RunRecord:
+        """Return the samples recorded since the start (or the last reset)."""
+        record = cv.resized(self.record, self.samples)
+        if self.samples > 1:
+            record.meta['duration_s'] = float(record.t[-1] - record.t[0])
+        record.meta['wall_s'] = self._run_wall or None
+        return record
+
+    # -- callbacks (commands and references: pump thread; services: executor thread) -----
+    def _warn(self, kind: str, message: str) -> None:
+        if self.throttle.ready(kind, time.monotonic()):
+            self.get_logger().warning(f'{message} (repeats of this kind are not logged for '
+                                      f'{WARN_PERIOD:g} s)')
+
+    def _on_command(self, msg: Float64MultiArray) -> None:
+        wall = time.monotonic()
+        labels, data, stamp_text = cv.read_labelled(msg)
+        verdict = self.gate.offer(labels, data, stamp_text, wall)
+        if verdict.problem:
+            self._warn(verdict.problem, verdict.message)
+        if verdict.accepted:
+            answered = self.gate.answered_ns()
+            sent = self._sent.get(answered) if answered is not None else None
+            if sent is not None:
+                self.round_trip.add(wall - sent)
+
+    def _on_reference(self, msg: JointState) -> None:
+        if tuple(msg.name) != self.model.joints or len(msg.position) != len(msg.name):
+            self._warn('reference', 'joint_references: names or positions do not match the '
+                       f'joints {list(self.model.joints)}: ignored')
+            return
+        ns = cv.stamp_ns(msg.header.stamp)
+        self._latest_reference = np.array(msg.position)
+        self._references[ns] = self._latest_reference
+        while len(self._references) > 64:
+            self._references.popitem(last=False)
+
+    def _request(self, kind: str, value: Any = None, timeout: float = 2.0) -> str | None:
+        done = threading.Event()
+        box: dict[str, str] = {}
+        self._requests.put((kind, value, done, box))
+        if not done.wait(timeout):
+            return None
+        return box.get('message', '')
+
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response):
+        message = self._request('reset')
+        response.success = message is not None
+        response.message = message if message is not None else 'reset not done in time'
+        return response
+
+    def _on_pause(self, request: SetBool.Request, response: SetBool.Response):
+        message = self._request('pause', bool(request.data))
+        response.success = message is not None
+        response.message = message if message is not None else 'pause not done in time'
+        return response
+
+    # -- physics thread -------------------------------------------------------------------
+    def start(self) -> None:
+        """Start the physics thread."""
+        self._thread.start()
+
+    def join(self, timeout: float | None = None) -> None:
+        """Wait for the physics thread to end."""
+        self._thread.join(timeout)
+
+    @property
+    def running(self) -> bool:
+        """Whether the physics thread is alive."""
+        return self._thread.is_alive()
+
+    def _run(self) -> None:
+        try:
+            self._loop()
+        except Exception as exc:  # noqa: B902 (the thread reports any failure, then stops)
+            self.get_logger().error(f'physics thread failed: {type(exc).__name__}: {exc}')
+            traceback.print_exc()
+            self.stats['physics_error'] = f'{type(exc).__name__}: {exc}'
+        finally:
+            self.stop_event.set()
+
+    def _publish(self) -> cv.Observation:
+        obs = self.observer.observe(self.plant)
+        if not obs.is_finite():
+            raise FloatingPointError('a quantity of the new state is not finite')
+        ns = obs.ns
+        self.gate.published(ns)
+        wall = time.monotonic()
+        self._sent[ns] = wall
+        while len(self._sent) > 256:
+            self._sent.popitem(last=False)
+        m = self.messages.fill(obs)
+        self.pub_clock.publish(m.clock)
+        self.pub_joints.publish(m.joint_states)
+        self.pub_odom.publish(m.odom)
+        if self.pub_contacts is not None:
+            self.pub_contacts.publish(m.foot_contacts)
+        self.pub_power.publish(m.motor_power)
+        self.pub_energy.publish(m.energy)
+        rate = self.settings.marker_rate
+        if rate > 0 and wall - self._last_markers >= 1.0 / rate:
+            self._last_markers = wall
+            self.pub_markers.publish(self.markers.build(ns, obs))
+        self._obs = obs
+        return obs
+
+    def _serve_requests(self) -> None:
+        while True:
+            try:
+                kind, value, done, box = self._requests.get_nowait()
+            except queue.Empty:
+                return
+            if kind == 'reset':
+                self._reset()
+                box['message'] = 'reset to t = 0 and the initial pose'
+            elif kind == 'pause':
+                if value and not self._paused:
+                    self._paused, self._pause_start = True, time.monotonic()
+                    self._run_start = None
+                    self.get_logger().info(f'paused at t = {self._obs.ns * 1e-9:.3f} s')
+                elif not value and self._paused:
+                    self._paused = False
+                    self.gate.shift_wall(time.monotonic() - self._pause_start)
+                    self._anchor()
+                    self.get_logger().info('resumed')
+                box['message'] = 'paused' if self._paused else 'running'
+            done.set()
+
+    def _reset(self, reason: str | None = None) -> None:
+        self.plant.reset(self.initial_angles)
+        self.stats['resets'] += 1
+        self._new_record()
+        self._references.clear()
+        self._sent.clear()
+        self._latest_reference = None
+        self.gate.reset(time.monotonic(), 0, grace=max(1.0, self.settings.watchdog_timeout))
+        self._waiting = self._waits()
+        self._publish()
+        self._republished = time.monotonic()
+        self._anchor()
+        self.get_logger().info(f'reset to t = 0{"" if reason is None else " (" + reason + ")"}')
+
+    def _anchor(self) -> None:
+        self._anchor_wall = time.monotonic()
+        self._anchor_ns = self._obs.ns
+
+    def _finish_run(self) -> None:
+        # The last sample, with the command that answers it if it comes within one period.
+        self.gate.wait_answer(self._obs.ns, min(self.settings.watchdog_timeout,
+                                                2.0 / self.settings.publish_rate))
+        currents, _ = self.gate.held(time.monotonic(), self._obs.ns)
+        self._store(self._obs, currents)
+        self.finished = True
+        self.get_logger().info(f'duration {self.settings.duration:g} s reached')
+
+    def _loop(self) -> None:
+        s = self.settings
+        period_ns = s.period_ns
+        duration_ns = cv.ns_of_time(s.duration) if s.duration > 0 else None
+        self._paused = False
+        self._pause_start = 0.0
+        self._waiting = self._waits()
+        self._publish()
+        self._republished = time.monotonic()
+        self._anchor()
+        if self._waiting:
+            self.get_logger().info(
+                'waiting for ' + ' and '.join(
+                    (['motor_currents'] if s.wait_for_commands else [])
+                    + ([f'{s.wait_for_subscribers} subscriber(s) of joint_states']
+                       if s.wait_for_subscribers else [])
+                    + (['a subscriber of every state topic'] if s.wait_for_all_topics else []))
+                + ' to start the clock')
+        else:
+            self.get_logger().info('clock running')
+        while not self.stop_event.is_set():
+            self._serve_requests()
+            if self._paused:
+                time.sleep(0.005)
+                continue
+            if self._waiting:
+                if not self._ready_to_run():
+                    if time.monotonic() - self._republished >= WAITING_REPUBLISH:
+                        self._publish()
+                        self._republished = time.monotonic()
+                    self.gate.wait_answer(self._obs.ns, 0.005)
+                    continue
+                self._waiting = False
+                # Once more, for the subscribers that have just matched (a recorder).
+                self._publish()
+                self._anchor()
+                self._run_start = None
+                self.get_logger().info('clock running')
+            if self._run_start is None:
+                # Wall time of the run counts from here (not while waiting or paused).
+                self._run_start, self._run_wall0 = time.monotonic(), self._run_wall
+            ns = self._obs.ns
+            if s.lockstep and not self.gate.tripped:
+                self._wait_for_answer(ns)
+                self._anchor()
+            else:
+                rate = s.real_time_factor if not s.lockstep else 1.0
+                deadline = self._anchor_wall + (ns + period_ns - self._anchor_ns) * 1e-9 / rate
+                delay = deadline - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+                lag = time.monotonic() - deadline
+                self.wake_error.add(lag)
+                if s.command_grace > 0 and self.gate.has_command and not self.gate.tripped \
+                        and self.gate.answered_ns() != ns:
+                    # The answer to the latest state is late: give it part of the period, but
+                    # only the part the tick does not need (or the loop falls behind).
+                    period = period_ns * 1e-9 / rate
+                    slack = period - self._tick_estimate - 0.1 * period - max(lag, 0.0)
+                    wait = min(s.command_grace * period, slack)
+                    if wait > 0:
+                        self.gate.wait_answer(ns, wait)
+                if lag > max(MAX_LAG, 10 * period_ns * 1e-9 / rate):
+                    self.stats['overruns'] += 1
+                    self._anchor()
+                    self._warn('lag', f'{lag * 1e3:.0f} ms behind real time at t = '
+                               f'{ns * 1e-9:.3f} s: deadlines re-anchored')
+            if not self._requests.empty():
+                continue
+            self._tick(ns)
+            if self._run_start is not None:
+                self._run_wall = self._run_wall0 + time.monotonic() - self._run_start
+            if duration_ns is not None and self._obs.ns >= duration_ns - period_ns // 2:
+                self._finish_run()
+                self._run_wall = self._run_wall0 + time.monotonic() - self._run_start
+                return
+
+    def _waits(self) -> bool:
+        s = self.settings
+        return s.wait_for_commands or s.wait_for_subscribers > 0 or s.wait_for_all_topics
+
+    def _ready_to_run(self) -> bool:
+        s = self.settings
+        return ((self.gate.has_command or not s.wait_for_commands)
+                and self.pub_joints.get_subscription_count() >= s.wait_for_subscribers
+                and (not s.wait_for_all_topics
+                     or all(p.get_subscription_count() > 0 for p in self._state_publishers)))
+
+    def _integrator_failed(self, ns: int, failure: str) -> None:
+        self.stats['integrator_failures'] += 1
+        self._failures_in_a_row += 1
+        self.get_logger().error(f'integrator failed stepping from t = {ns * 1e-9:.6f} s '
+                                f'({failure}): reset to the initial state')
+        self._reset('integrator failure')
+        if self._failures_in_a_row < MAX_FAILURES_IN_A_ROW:
+            return
+        self.stats['gave_up'] = True
+        what = f'{self._failures_in_a_row} times in a row, each within ' \
+            f'{FAILURE_WINDOW_NS * 1e-9:g} s of the start'
+        if self.settings.duration > 0:
+            self.get_logger().error(f'integrator failed {what}: ending the run')
+            self.stop_event.set()
+        else:
+            self.get_logger().error(f'integrator failed {what}: paused in the initial state '
+                                    '(the pause service resumes, reset starts again)')
+            self._paused, self._pause_start = True, time.monotonic()
+            self._run_start = None
+
+    def _wait_for_answer(self, ns: int) -> None:
+        # In slices, so that reset and pause requests are served while waiting.
+        end = time.monotonic() + self.settings.watchdog_timeout * 1.01
+        while not self.stop_event.is_set() and self._requests.empty():
+            left = end - time.monotonic()
+            if left <= 0 or self.gate.wait_answer(ns, min(left, 0.01)):
+                return
+
+    def _tick(self, ns: int) -> None:
+        wall = time.monotonic()
+        self._tick_once(ns, wall)
+        spent = time.monotonic() - wall
+        self.tick_time.add(spent)
+        # A running estimate of the tick's cost, for the command grace (median-like: slow to
+        # follow the occasional long tick).
+        self._tick_estimate += 0.02 * (min(spent, 2 * self._tick_estimate + 1e-4)
+                                       - self._tick_estimate)
+
+    def _tick_once(self, ns: int, wall: float) -> None:
+        currents, event = self.gate.held(wall, ns)
+        if event == 'tripped':
+            self.get_logger().warning(
+                f'no valid motor_currents for {self.settings.watchdog_timeout:g} s: currents '
+                f'set to zero at t = {ns * 1e-9:.3f} s (watchdog)')
+        elif event == 'recovered':
+            self.get_logger().info(f'motor_currents resumed at t = {ns * 1e-9:.3f} s')
+        answered = self.gate.answered_ns()
+        if answered is not None and answered != ns and not self.gate.tripped:
+            self.stats['late_commands'] += 1
+        arrival = self.gate.arrival_wall
+        self._store(self._obs, currents)
+        self.plant.set_currents(currents)
+        failure = cv.advance(self.plant, self.settings.substeps)
+        if failure is None:
+            try:
+                self._publish()
+            except (ArithmeticError, ValueError) as exc:
+                failure = f'{type(exc).__name__}: {exc}, observing the new state'
+        if failure is not None:
+            self._integrator_failed(ns, failure)
+            return
+        self.stats['ticks'] += 1
+        if self._obs.ns > FAILURE_WINDOW_NS:
+            self._failures_in_a_row = 0
+        self._tick_estimate = 1e-3 / self.settings.publish_rate
+        sent = self._sent.get(self._obs.ns)
+        if arrival > self._last_arrival and sent is not None:
+            self.command_to_state.add(sent - arrival)
+            self._last_arrival = arrival
+
+    # -- shutdown -------------------------------------------------------------------------
+    def report(self) -> dict[str, Any]:
+        """Report the run's timing and command figures (the metrics' ``sim_node`` section)."""
+        s = self.settings
+        simulated = self._obs.ns * 1e-9
+        out = dict(self.stats)
+        out.update({
+            'finished': self.finished, 'simulated_s': simulated, 'run_wall_s': self._run_wall,
+            'achieved_rtf': simulated / self._run_wall if self._run_wall > 0 else None,
+            'publish_rate_hz': s.publish_rate, 'real_time_factor': s.real_time_factor,
+            'commands_accepted': self.gate.accepted,
+            'commands_rejected': dict(self.gate.counts), 'watchdog_trips': self.gate.trips,
+            'wake_error_ms': self.wake_error.summary(1e3),
+            'tick_ms': self.tick_time.summary(1e3),
+            'round_trip_ms': self.round_trip.summary(1e3),
+            'command_to_state_ms': self.command_to_state.summary(1e3),
+        })
+        return out
+
+    def write_files(self) -> None:
+        """Write ``metrics_file`` and ``record_file`` (whichever are set)."""
+        s = self.settings
+        record = self.run_record()
+        if s.record_file:
+            cv.save_record(record, s.record_file)
+            self.get_logger().info(f'run record written to {s.record_file}')
+        if s.metrics_file:
+            metrics = compute_metrics(record) if self.samples > 1 else {
+                'model': record.model, 'gait': record.gait, 'error': 'fewer than 2 samples'}
+            metrics['sim_node'] = self.report()
+            path = Path(s.metrics_file)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(json.dumps(metrics) + '\n')
+            self.get_logger().info(f'metrics written to {s.metrics_file}')
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the simulator node until SIGINT/SIGTERM or the end of ``duration``."""
+    sys.setswitchinterval(SWITCH_INTERVAL)
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    node = None
+    executor = None
+    pump = None
+    spinner = None
+    code = 0
+    try:
+        try:
+            node = SimNode()
+        except USER_ERRORS as exc:
+            fail('sim', str(exc))
+        # Deriving the equations leaves a large heap of sympy objects behind: a full garbage
+        # collection then scans it for about 50 ms, a hiccup of 25 periods. Freeze what exists
+        # now into the permanent generation, which the collector no longer scans.
+        gc.collect()
+        gc.freeze()
+        stop = node.stop_event
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_: stop.set())
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        spinner = threading.Thread(target=_spin, args=(executor,), name='executor',
+                                   daemon=True)
+        spinner.start()
+        pump = threading.Thread(target=node.pump.run, name='pump', daemon=True)
+        pump.start()
+        node.start()
+        while not stop.wait(0.1):
+            pass
+        node.join(5.0)
+        code = 1 if 'physics_error' in node.stats or node.stats.get('gave_up') else 0
+        node.write_files()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        if node is not None:
+            node.stop_event.set()
+            node.join(5.0)
+            node.write_files()
+    finally:
+        if node is not None:
+            node.pump.stop()
+            if pump is not None:
+                pump.join(1.0)
+        if executor is not None:
+            executor.shutdown(timeout_sec=1.0)
+        if spinner is not None:
+            # A thread still inside rcl at interpreter exit aborts the process.
+            spinner.join(1.0)
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+def _spin(executor: SingleThreadedExecutor) -> None:
+    try:
+        executor.spin()
+    except (ExternalShutdownException, rclpy.executors.ShutdownException):
+        pass
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,104 @@
+"""
+URDF text of a model, for the simulator's ``robot_description`` topic.
+
+The tree is ``base_link`` (a box spanning the hips) with one chain per leg. The link angles
+the simulator publishes on ``joint_states`` are absolute (from the vertical, MODEL.md §2),
+while a URDF joint turns its child relative to its parent; so below every link but the last a
+``<joint>_upright`` joint mimics the link's joint with multiplier −1, which turns the next frame
+back to the body's orientation, and the next link's joint then takes the absolute angle. A
+``robot_state_publisher`` fed with ``joint_states`` therefore draws the legs as the simulator
+has them. Joint axes are −y: a positive angle swings the link forward (+x).
+"""
+
+from xml.sax.saxutils import quoteattr
+
+from .conversions import hips_3d, leg_chains
+from .models import Model
+
+_LINK_RADIUS = 0.02
+_FOOT_RADIUS = 0.035
+_BODY_THICKNESS = 0.08
+
+
+def _f(value: float) -> str:
+    return f'{float(value):.6g}'
+
+
+def _box(name: str, size: tuple[float, float, float], material: str) -> list[str]:
+    sx, sy, sz = (_f(v) for v in size)
+    return [f'  <link name={quoteattr(name)}>',
+            '    <visual>',
+            f'      <geometry><box size="{sx} {sy} {sz}"/></geometry>',
+            f'      <material name="{material}"/>',
+            '    </visual>',
+            '  </link>']
+
+
+def _revolute(name: str, parent: str, child: str, xyz: tuple[float, float, float],
+              mimic: str | None = None) -> list[str]:
+    x, y, z = (_f(v) for v in xyz)
+    lines = [f'  <joint name={quoteattr(name)} type="revolute">',
+             f'    <parent link={quoteattr(parent)}/>',
+             f'    <child link={quoteattr(child)}/>',
+             f'    <origin xyz="{x} {y} {z}" rpy="0 0 0"/>',
+             '    <axis xyz="0 -1 0"/>',
+             '    <limit lower="-3.14159" upper="3.14159" effort="1e6" velocity="100"/>']
+    if mimic is not None:
+        lines.append(f'    <mimic joint={quoteattr(mimic)} multiplier="-1" offset="0"/>')
+    lines.append('  </joint>')
+    return lines
+
+
+def urdf_from_model(model: Model) -> str:
+    """
+    Write the URDF of ``model``: body box, legs as cylinders, feet as spheres.
+
+    :param model: a built model (hips and link lengths are read from it).
+    :return: the URDF document.
+    """
+    chains = leg_chains(model)
+    hips = hips_3d(model)
+    xs = [h[0] for h in hips.values()]
+    ys = [h[1] for h in hips.values()]
+    size = (max(max(xs) - min(xs), 0.1), max(max(ys) - min(ys), 0.1), _BODY_THICKNESS)
+    lines = ['<?xml version="1.0"?>',
+             f'<robot name={quoteattr(model.id)}>',
+             '  <material name="body"><color rgba="0.6 0.6 0.65 1"/></material>',
+             '  <material name="link"><color rgba="0.2 0.4 0.8 1"/></material>',
+             '  <material name="foot"><color rgba="0.1 0.7 0.2 1"/></material>']
+    lines += _box('base_link', size, 'body')
+    for leg, idx in chains.items():
+        parent, origin = 'base_link', tuple(hips[leg])
+        for k, i in enumerate(idx):
+            joint = model.joints[i]
+            length = model.link_lengths[joint]
+            lines += _revolute(joint, parent, joint, origin)
+            lines += [f'  <link name={quoteattr(joint)}>',
+                      '    <visual>',
+                      f'      <origin xyz="0 0 {_f(-length / 2)}" rpy="0 0 0"/>',
+                      f'      <geometry><cylinder radius="{_f(_LINK_RADIUS)}" '
+                      f'length="{_f(length)}"/></geometry>',
+                      '      <material name="link"/>',
+                      '    </visual>',
+                      '  </link>']
+            end = (0.0, 0.0, -length)
+            if k + 1 < len(idx):
+                upright = f'{joint}_upright'
+                lines += _revolute(upright, joint, upright, end, mimic=joint)
+                lines += [f'  <link name={quoteattr(upright)}/>']
+                parent, origin = upright, (0.0, 0.0, 0.0)
+            else:
+                foot = f'{leg}_foot'
+                lines += [f'  <joint name={quoteattr(foot)} type="fixed">',
+                          f'    <parent link={quoteattr(joint)}/>',
+                          f'    <child link={quoteattr(foot)}/>',
+                          f'    <origin xyz="0 0 {_f(-length)}" rpy="0 0 0"/>',
+                          '  </joint>',
+                          f'  <link name={quoteattr(foot)}>',
+                          '    <visual>',
+                          f'      <geometry><sphere radius="{_f(_FOOT_RADIUS)}"/></geometry>',
+                          '      <material name="foot"/>',
+                          '    </visual>',
+                          '  </link>']
+    lines.append('</robot>')
+    return '\n'.join(lines) + '\n'

@@ -1,0 +1,317 @@
+"""
+Gait node: answers every ``joint_states`` with the motor currents of the gait's joint servo.
+
+Executables: ``gait`` (the gait is the ``gait`` parameter) and ``trot``, ``pace``, ``bound``,
+``amble``, ``walk`` (each its own gait). Node name ``gait``.
+
+Topics (names relative, so namespaces and remapping work):
+
+- subscribes ``joint_states`` (sensor_msgs/JointState): measured link angles and rates; the
+  joint order of the answer is the order of its ``name`` field.
+- publishes ``motor_currents`` (std_msgs/Float64MultiArray), one per state received: the
+  servo's currents in A, ``layout.dim[i].label`` = joint name (size 1, stride 1), plus a last
+  dimension labelled ``stamp=<sec>.<nanosec>`` (size 0) with the stamp of the state answered.
+- publishes ``joint_references`` (sensor_msgs/JointState), one per state received, stamped
+  like the state: the schedule's reference angle (``position``, rad) and rate (``velocity``,
+  rad/s); ``effort`` empty.
+
+The schedule is evaluated at the state's stamp minus ``start_delay``, so the gait follows the
+simulation clock whatever the real-time factor. Stopping this node leaves the simulator safe:
+its watchdog zeroes the currents when the commands stop.
+"""
+
+import gc
+import math
+import sys
+import threading
+from typing import Sequence
+
+import numpy as np
+import rclpy
+from rclpy.executors import ExternalShutdownException, ShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+from quad_gait.config import config_path
+from quad_gait.gaits import Gait, load_gaits
+from quad_gait.nodes import (declare_parameters, fail, node_defaults, ParameterSpec,
+                             PumpedCallbackGroup, TopicPump)
+from quad_gait.servo import JointServo, load_servo, ServoGains
+
+DEFAULTS_FILE = 'gait_node.yaml'
+NODE_NAME = 'gait'
+# Seconds between two warnings about the same kind of bad joint_states.
+WARN_PERIOD = 5.0
+
+SPECS = (
+    ParameterSpec('gait', 'string', 'gait name from quad_gait config/gaits.yaml'),
+    ParameterSpec('model', 'string', "model id the simulator runs; '' = the gait's first model"),
+    ParameterSpec('natural_frequency', 'double',
+                  'servo closed-loop natural frequency, rad/s; 0 = servo.yaml', 0.0, 1e4),
+    ParameterSpec('damping_ratio', 'double', 'servo damping ratio; 0 = servo.yaml', 0.0, 100.0),
+    ParameterSpec('current_limit', 'double', 'command magnitude limit, A; 0 = servo.yaml',
+                  0.0, 1e9),
+    ParameterSpec('step_period', 'double', "duration of one step, s; 0 = the knot table's",
+                  0.0, 100.0),
+    ParameterSpec('start_delay', 'double',
+                  'the schedule runs at (state stamp - start_delay), s', 0.0, 1e6),
+    ParameterSpec('mirrored', 'bool', 'exchange left and right legs'),
+    ParameterSpec('gait_file', 'string', "gaits YAML file; '' = the package's"),
+    ParameterSpec('servo_file', 'string', "servo YAML file; '' = the package's"),
+)
+
+
+class Commander:
+    """
+    The node's job without the node: schedule reference at a time, then servo currents.
+
+    :param gait: the gait.
+    :param servo_for: builds the servo for a tuple of joint names (called once per order).
+    :param step_period: duration of one step, s (the schedules are stretched to it).
+    :param start_delay: the gait's t = 0 is at this simulation time, s.
+    """
+
+    def __init__(self, gait: Gait, servo_for, step_period: float, start_delay: float) -> None:
+        self.gait = gait
+        self._servo_for = servo_for
+        # Time scale: the schedule's own time runs at T0/T of the clock.
+        self.scale = gait.period / step_period
+        self.start_delay = float(start_delay)
+        self.joints: tuple[str, ...] = ()
+        self.servo: JointServo | None = None
+
+    def prepare(self, joints: Sequence[str]) -> None:
+        """
+        Build the servo for ``joints`` (the order of the joint_states names).
+
+        :raises ValueError: a joint unknown to the servo model or to the gait.
+        """
+        joints = tuple(joints)
+        servo = self._servo_for(joints)
+        self.gait.reference(0.0, joints)
+        self.joints, self.servo = joints, servo
+
+    def reference(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Return the reference angle, rate and acceleration at simulation time ``t`` [s]."""
+        k = self.scale
+        theta, rate, accel = self.gait.reference((t - self.start_delay) * k, self.joints)
+        return theta, rate * k, accel * (k * k)
+
+    def command(self, t: float, theta: np.ndarray,
+                omega: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """
+        Return the reference at ``t`` and the currents that track it.
+
+        :return: (reference angles, reference rates, currents), each shape (n,).
+        """
+        ref = self.reference(t)
+        return ref[0], ref[1], self.servo.currents(theta, omega, *ref)
+
+
+def resolve(gait_name: str, model: str, gait_file: str | None = None,
+            mirrored: bool = False) -> tuple[Gait, str]:
+    """
+    Return the gait and the model id it runs on.
+
+    :raises ValueError: unknown gait, or a gait that does not apply to the model.
+    """
+    gaits = load_gaits(gait_file)
+    if gait_name not in gaits:
+        raise ValueError(f"unknown gait '{gait_name}' (valid: {', '.join(gaits)})")
+    gait = gaits[gait_name]
+    model = model or gait.models[0]
+    if model not in gait.models:
+        usable = [name for name, g in gaits.items() if model in g.models]
+        raise ValueError(f"gait '{gait_name}' does not apply to model '{model}' (gaits for it: "
+                         f"{', '.join(usable) or 'none'}; the gait's models: "
+                         f"{', '.join(gait.models)})")
+    return (gait.mirrored() if mirrored else gait), model
+
+
+def servo_builder(model: str, servo_file: str | None, natural_frequency: float,
+                  damping_ratio: float, current_limit: float):
+    """Return a function joints -> JointServo, gains replaced where the values are > 0."""
+    def build(joints: tuple[str, ...]) -> JointServo:
+        servo = load_servo(model, joints, servo_file)
+        g = servo.gains
+        gains = ServoGains(natural_frequency=natural_frequency or g.natural_frequency,
+                           damping_ratio=damping_ratio or g.damping_ratio,
+                           feedforward=g.feedforward,
+                           current_limit=current_limit or g.current_limit)
+        return JointServo(servo.actuators, gains, servo.springs)
+    return build
+
+
+class GaitNode(Node):
+    """
+    The gait node (see the module docstring).
+
+    :param default_gait: the executable's gait (replaces the file's default).
+    """
+
+    def __init__(self, default_gait: str | None = None) -> None:
+        super().__init__(NODE_NAME)
+        defaults = node_defaults(config_path(DEFAULTS_FILE), NODE_NAME)
+        if default_gait is not None:
+            defaults['gait'] = default_gait
+        p = declare_parameters(self, SPECS, defaults)
+        gait, model = resolve(p['gait'], p['model'], p['gait_file'] or None, p['mirrored'])
+        build = servo_builder(model, p['servo_file'] or None, p['natural_frequency'],
+                              p['damping_ratio'], p['current_limit'])
+        # Check the servo data for this model now: a bad model id fails at start-up.
+        load_servo(model, _servo_joints(model, p['servo_file'] or None), p['servo_file'] or None)
+        period = p['step_period'] or gait.period
+        self.commander = Commander(gait, build, period, p['start_delay'])
+        self.model = model
+        self._last_warning: dict[str, float] = {}
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
+                         reliability=ReliabilityPolicy.RELIABLE)
+        self._currents = self.create_publisher(Float64MultiArray, 'motor_currents', 10)
+        self._references = self.create_publisher(JointState, 'joint_references', 10)
+        # One state per publish tick (500-1000/s): a TopicPump serves it, not the executor.
+        self.pump = TopicPump(self, [self.create_subscription(
+            JointState, 'joint_states', self._on_state, qos,
+            callback_group=PumpedCallbackGroup())])
+        self._dims: list[MultiArrayDimension] = []
+        self._refused: dict[tuple[str, ...], str] = {}
+        self.answered = 0
+        self.get_logger().info(
+            f"gait '{gait.name}' on model '{model}', step period {period:g} s, start delay "
+            f"{p['start_delay']:g} s; {gait.note}")
+        for line in gait.describe().splitlines():
+            self.get_logger().info(line)
+
+    def _warn(self, kind: str, message: str) -> None:
+        now = self.get_clock().now().nanoseconds * 1e-9
+        if now - self._last_warning.get(kind, -math.inf) >= WARN_PERIOD:
+            self._last_warning[kind] = now
+            self.get_logger().warning(message)
+
+    def _on_state(self, msg: JointState) -> None:
+        c = self.commander
+        names = tuple(msg.name)
+        if names != c.joints:
+            if names in self._refused:
+                self._warn('joints', self._refused[names])
+                return
+            try:
+                c.prepare(names)
+            except ValueError as exc:
+                # Remembered: building a servo reads the YAML files, too slow for every state.
+                self._refused[names] = (f'joint_states: {exc} (model {self.model!r}; is the '
+                                        'simulator running another model?): not answered')
+                self._warn('joints', self._refused[names])
+                return
+            self._dims = [MultiArrayDimension(label=n, size=1, stride=1) for n in names]
+        n = len(names)
+        if len(msg.position) != n or len(msg.velocity) != n:
+            self._warn('length', f'joint_states: {n} names but {len(msg.position)} positions '
+                       f'and {len(msg.velocity)} velocities: not answered')
+            return
+        theta = np.array(msg.position)
+        omega = np.array(msg.velocity)
+        if not (np.all(np.isfinite(theta)) and np.all(np.isfinite(omega))):
+            self._warn('finite', 'joint_states: a position or velocity is not finite: '
+                       'not answered')
+            return
+        stamp = msg.header.stamp
+        t = stamp.sec + stamp.nanosec * 1e-9
+        ref, rate, currents = c.command(t, theta, omega)
+        out = Float64MultiArray()
+        out.layout.dim = self._dims + [MultiArrayDimension(
+            label=f'stamp={stamp.sec}.{stamp.nanosec:09d}', size=0, stride=0)]
+        out.data = currents.tolist()
+        self._currents.publish(out)
+        refs = JointState()
+        refs.header.stamp = stamp
+        refs.name = msg.name
+        refs.position = ref.tolist()
+        refs.velocity = rate.tolist()
+        self._references.publish(refs)
+        self.answered += 1
+
+
+def _servo_joints(model: str, servo_file: str | None) -> tuple[str, ...]:
+    # The joints servo.yaml lists for the model: enough to check the model's data at start-up.
+    from quad_gait.config import load_yaml
+    from quad_gait.servo import SERVO_FILE
+    path = servo_file or config_path(SERVO_FILE)
+    models = load_yaml(path).get('models', {})
+    entry = models.get(model) if isinstance(models, dict) else None
+    mus = entry.get('mu') if isinstance(entry, dict) else None
+    if not isinstance(mus, dict) or not mus:
+        known = ', '.join(map(str, models)) if isinstance(models, dict) else ''
+        raise ValueError(f'{path}: no servo data for model {model!r} (known: {known})')
+    return tuple(mus)
+
+
+def main(argv: list[str] | None = None, gait: str | None = None, prog: str = 'gait') -> int:
+    """Run the gait node (``gait`` fixes the executable's gait)."""
+    rclpy.init(args=argv)
+    node = None
+    executor = None
+    spinner = None
+    try:
+        try:
+            node = GaitNode(default_gait=gait)
+        except ValueError as exc:
+            fail(prog, str(exc))
+        # Keep full garbage collections short: what exists now is never garbage.
+        gc.collect()
+        gc.freeze()
+        # The executor serves the parameter services; the pump, in this thread, the states.
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        spinner = threading.Thread(target=_spin, args=(executor,), name='executor', daemon=True)
+        spinner.start()
+        node.pump.run()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if executor is not None:
+            executor.shutdown(timeout_sec=1.0)
+        if spinner is not None:
+            # A thread still inside rcl at interpreter exit aborts the process.
+            spinner.join(1.0)
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def _spin(executor: SingleThreadedExecutor) -> None:
+    try:
+        executor.spin()
+    except (ExternalShutdownException, ShutdownException):
+        pass
+
+
+def trot_main() -> int:
+    """Run executable ``trot``."""
+    return main(gait='trot', prog='trot')
+
+
+def pace_main() -> int:
+    """Run executable ``pace``."""
+    return main(gait='pace', prog='pace')
+
+
+def bound_main() -> int:
+    """Run executable ``bound``."""
+    return main(gait='bound', prog='bound')
+
+
+def amble_main() -> int:
+    """Run executable ``amble``."""
+    return main(gait='amble', prog='amble')
+
+
+def walk_main() -> int:
+    """Run executable ``walk``."""
+    return main(gait='walk', prog='walk')
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,136 @@
+"""
+``bringup`` end to end (simulator, gait node, recorder as processes) against the offline runner.
+
+A 10 s trot through the node graph, in real time and in lockstep, travels what the offline
+runner (``simulate --json``) travels, and bringup prints the offline runner's JSON fields; every
+model/gait pair runs; bad input is one line.
+"""
+
+import json
+import pathlib
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+from nodes_support import executable, ros_env  # noqa: E402,I100
+
+pytestmark = [pytest.mark.dds, pytest.mark.slow]
+
+
+def bringup(tmp_path, domain, *args, timeout=240):
+    return subprocess.run(executable('quad_bg_sim', 'bringup') + list(args),
+                          env=ros_env(domain), capture_output=True, text=True, timeout=timeout,
+                          cwd=tmp_path)
+
+
+@pytest.fixture(scope='module')
+def offline_trot():
+    result = subprocess.run(executable('quad_bg_sim', 'simulate') + [
+        '--model', 'quad', '--gait', 'trot', '--duration', '10', '--json', '--quiet'],
+        env=ros_env(75), capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    return json.loads(result.stdout)
+
+
+@pytest.mark.parametrize('rtf', [1.0, 0.0], ids=['real_time', 'lockstep'])
+def test_ten_seconds_of_trot_travel_as_far_as_offline(tmp_path, offline_trot, rtf):
+    result = bringup(tmp_path, 75, '--model', 'quad', '--gait', 'trot', '--duration', '10',
+                     '--rtf', str(rtf), '--out', str(tmp_path / 'out'))
+    assert result.returncode == 0, result.stderr[-3000:]
+    metrics = json.loads(result.stdout)
+    assert set(offline_trot) <= set(metrics)
+    assert (metrics['model'], metrics['gait']) == ('quad', 'trot')
+    assert metrics['duration_s'] == pytest.approx(10.0)
+    assert metrics['distance_x_m'] == pytest.approx(offline_trot['distance_x_m'], rel=0.03)
+    assert abs(metrics['drift_y_m']) < 0.01
+    for joint, rms in metrics['tracking_rms_rad'].items():
+        assert rms < 2 * offline_trot['tracking_rms_rad'][joint] + 0.005, joint
+    report = metrics['sim_node']
+    if rtf == 0.0:
+        # Lockstep: every state waits for its own answer.
+        assert report['late_commands'] == 0 and report['commands_rejected']['stale'] == 0
+    else:
+        assert report['achieved_rtf'] == pytest.approx(1.0, abs=0.1)
+    for name in ('joint_angles', 'body_x', 'path'):
+        assert pathlib.Path(metrics['files'][name]).stat().st_size > 10_000
+    assert (tmp_path / 'out' / 'metrics.json').is_file()
+
+
+PAIRS = [('leg', 'swing'), ('biped_single', 'walk'), ('biped', 'walk'), ('quad', 'trot'),
+         ('quad', 'pace'), ('quad', 'bound'), ('quad', 'amble')]
+
+
+@pytest.mark.parametrize('model, gait', PAIRS)
+def test_every_model_and_gait_runs_through_the_graph(tmp_path, model, gait):
+    result = bringup(tmp_path, 76, '--model', model, '--gait', gait, '--duration', '1',
+                     '--rtf', '0', '--out', str(tmp_path / 'out'))
+    assert result.returncode == 0, result.stderr[-3000:]
+    metrics = json.loads(result.stdout)
+    assert (metrics['model'], metrics['gait']) == (model, gait if model != 'leg' else None)
+    assert metrics['duration_s'] == pytest.approx(1.0)
+    assert metrics['power_balance_max_rel'] < 1e-6
+    assert max(metrics['tracking_rms_rad'].values()) < 0.05
+    if model != 'leg':
+        assert metrics['distance_x_m'] > 0.0
+
+
+def test_bringup_records_a_bag_when_the_recorder_is_installed(tmp_path):
+    bag = tmp_path / 'bags' / 'run'
+    result = bringup(tmp_path, 77, '--model', 'leg', '--duration', '1', '--record', str(bag),
+                     '--out', str(tmp_path / 'out'))
+    assert result.returncode == 0, result.stderr[-3000:]
+    metrics = json.loads(result.stdout)
+    from quad_bg_sim.nodes.bringup import find_executable
+    if find_executable('quad_msgs_tools', 'record', executable('quad_bg_sim', 'bringup')[-1]):
+        assert metrics['files']['bag'] == str(bag)
+        assert (bag / 'metadata.yaml').is_file()
+    else:
+        assert 'not recording: the record executable' in result.stderr
+        assert 'bag' not in metrics['files']
+
+
+@pytest.mark.parametrize('args, words', [
+    (['--model', 'quad', '--gait', 'walk'], "gait 'walk' does not define leg 'front_left'"),
+    (['--model', 'leg', '--gait', 'gallop'], "unknown gait 'gallop'"),
+    (['--duration', '0'], '--duration must be a positive number'),
+    (['--rtf', '-1'], '--rtf must be 0 (lockstep) or positive'),
+    (['--set', 'mu_f'], "--set 'mu_f': expected NAME=NUMBER"),
+    (['--record', '.'], '--record .: already exists'),
+])
+def test_bad_input_is_one_line(tmp_path, args, words):
+    result = bringup(tmp_path, 78, *args, timeout=60)
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert lines == [f'bringup: error: {lines[0][len("bringup: error: "):]}']
+    assert words in lines[0] and 'Traceback' not in result.stderr
+
+
+def test_ctrl_c_stops_the_run_cleanly_and_prints_what_ran(tmp_path):
+    out = tmp_path / 'out'
+    proc = subprocess.Popen(executable('quad_bg_sim', 'bringup') + [
+        '--model', 'leg', '--duration', '60', '--out', str(out)], env=ros_env(77),
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(proc.stderr), daemon=True)
+    reader.start()
+    end = time.monotonic() + 60
+    while not any('clock running' in line for line in lines):
+        assert time.monotonic() < end and proc.poll() is None, ''.join(lines)
+        time.sleep(0.1)
+    time.sleep(1.5)
+    proc.send_signal(signal.SIGINT)
+    stdout = proc.stdout.read()
+    proc.wait(30)
+    reader.join(5)
+    assert proc.returncode == 130, ''.join(lines)
+    metrics = json.loads(stdout)
+    assert 1.0 < metrics['duration_s'] < 10.0
+    assert (out / 'joint_angles.png').is_file()
+    # No child is left behind: none still has this run's output directory on its command line.
+    left = subprocess.run(['pgrep', '-f', str(out)], capture_output=True, text=True)
+    assert left.stdout.strip() == '', left.stdout
