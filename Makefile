@@ -31,10 +31,19 @@ $(INSTALL_STAMP): $(STAMP) $(SRC)
 	  console_start_end- summary+ >/dev/null 2>&1 || (echo "colcon build failed; see ros_ws/log/latest_build" && false)
 	@touch $@
 
+# The main job: the real-time node graph (simulator, trot gait node, recorder) for 10 s of trot.
+DEMO := demo_$(shell date +%Y%m%d_%H%M%S)
 demo: build apt
-	$(ENV) ros_ws/install/quad_bg_sim/lib/quad_bg_sim/simulate --model leg --duration 10 --json \
-	  --plot out/leg.png
-	@echo 'plot written to out/leg.png'
+	@mkdir -p out
+	$(ENV) ros_ws/install/quad_bg_sim/lib/quad_bg_sim/bringup --model quad --gait trot \
+	  --duration 10 --record bags/$(DEMO) --out out/$(DEMO) > out/$(DEMO).json
+	@$(ENV) python -c 'import json, sys; m = json.load(open(sys.argv[1])); \
+	  print("trot: %.3f m in %g s, lateral drift %.1e m, electrical energy %.2f MJ" % ( \
+	  m["distance_x_m"], m["duration_s"], m["drift_y_m"], m["energy_J"]["positive"] / 1e6))' \
+	  out/$(DEMO).json
+	@echo 'metrics: out/$(DEMO).json'
+	@echo 'plots:   out/$(DEMO)/joint_angles.png, body_x.png, path.png'
+	@echo 'bag:     bags/$(DEMO)/ (quad_msgs_tools info / play / compare read it)'
 
 test: build apt
 	$(ENV) python -m pytest -q tests ros_ws/src; rc=$$?; \

@@ -121,7 +121,7 @@ class Plant:
                  initial_angles: Sequence[float] | None = None,
                  solver_options: Mapping[str, object] | None = None) -> None:
         self.model = model
-        self.derived = derived_for(model.id, _structure(model))
+        self.derived = derived_for(model.name, _structure(model))
         eqs = self.derived.equations
         self.equations = eqs
         self.P = np.array([model.graph.parameters[p] for p in eqs.parameters])
@@ -225,15 +225,16 @@ class Plant:
         solver, powers, u, P = self.solver, self.derived.powers, self.u, self.P
         h = self._step
         for _ in range(n):
-            if not self._powers_fresh:
-                self._powers = powers(solver.t, solver.y, u, P)
             try:
-                solver.step()
-            except (FloatingPointError, OverflowError, np.linalg.LinAlgError) as exc:
+                with np.errstate(over='raise', invalid='raise', divide='raise'):
+                    if not self._powers_fresh:
+                        self._powers = powers(solver.t, solver.y, u, P)
+                    solver.step()
+                    new = powers(solver.t, solver.y, u, P)
+            except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
                 raise SimulationError(
-                    f'{self.model.id}: integration failed at t = {solver.t:.4f} s with a'
+                    f'{self.model.name}: integration failed at t = {solver.t:.4f} s with a'
                     f' {self._step * 1e3:g} ms {self.method} step ({exc})') from None
-            new = powers(solver.t, solver.y, u, P)
             self.energies += 0.5 * h * (self._powers + new)
             self._powers = new
             self._powers_fresh = True

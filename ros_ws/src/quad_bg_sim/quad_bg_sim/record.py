@@ -52,7 +52,7 @@ class RunRecord:
         nj, nl = len(model.joints), len(model.legs) if model.walking else 0
         names = tuple(power_names)
         return cls(
-            model=model.id, gait=gait, joints=model.joints,
+            model=model.name, gait=gait, joints=model.joints,
             legs=model.legs if model.walking else (), walking=model.walking, power_names=names,
             t=np.zeros(n), theta=np.zeros((n, nj)), omega=np.zeros((n, nj)),
             reference=np.zeros((n, nj)), currents=np.zeros((n, nj)), body=np.zeros((n, 6)),
@@ -61,9 +61,10 @@ class RunRecord:
             meta={'body_mass_kg': model.parameters.get('M_b'), 'gravity': model.parameters.get(
                 'g', 9.81), 'parameters': dict(model.parameters), 'tables': list(model.tables)})
 
-    def sample(self, k: int, plant, reference: np.ndarray, currents: np.ndarray) -> None:
-        """Store the plant's state as sample ``k`` with the servo's reference and command."""
-        self.t[k] = plant.t
+    def sample(self, k: int, plant, reference: np.ndarray, currents: np.ndarray,
+               t: float | None = None) -> None:
+        """Store the plant's state as sample ``k`` (at ``t``, default the plant's time)."""
+        self.t[k] = plant.t if t is None else t
         self.theta[k] = plant.joint_positions()
         self.omega[k] = plant.joint_velocities()
         self.reference[k] = reference

@@ -65,7 +65,7 @@ def resolve_gait(model: Model, name: str | None, gait_file: str | None = None,
                  mirrored: bool = False) -> Gait:
     """Return the gait ``name`` (or the model's default), checked against the model's legs."""
     gaits = load_gaits(gait_file)
-    name = name or DEFAULT_GAIT.get(model.id)
+    name = name or DEFAULT_GAIT.get(model.name)
     if name not in gaits:
         raise ValueError(f"unknown gait '{name}' (valid: {', '.join(sorted(gaits))})")
     gait = gaits[name]
@@ -73,7 +73,7 @@ def resolve_gait(model: Model, name: str | None, gait_file: str | None = None,
     if missing:
         usable = sorted(g for g, v in gaits.items() if all(leg in v.legs for leg in model.legs))
         raise ValueError(f"gait '{name}' does not define leg '{missing[0]}' of model"
-                         f" '{model.id}' (gaits for it: {', '.join(usable)})")
+                         f" '{model.name}' (gaits for it: {', '.join(usable)})")
     return gait.mirrored() if mirrored else gait
 
 
@@ -93,7 +93,7 @@ class Controller:
 
 def make_controller(model: Model, gait: Gait, servo_file: str | None = None) -> Controller:
     """Build the servo and gait controller for ``model``'s joints."""
-    return Controller(gait, load_servo(model.id, model.joints, servo_file), model.joints)
+    return Controller(gait, load_servo(model.name, model.joints, servo_file), model.joints)
 
 
 def run(config: RunConfig, progress: Callable[[float], None] | None = None) -> RunRecord:
@@ -117,9 +117,14 @@ def run(config: RunConfig, progress: Callable[[float], None] | None = None) -> R
     wall = time.perf_counter()
     every = max(1, int(round(1.0 / config.control_period)))
     for k in range(n_control + 1):
+        # The control instants are exact multiples of the period, as the nodes' nanosecond
+        # stamps are: the plant's own t is a float sum of steps, and a schedule evaluated a
+        # rounding error before a step boundary would take the previous step's end (the
+        # schedules have a kink there).
+        t = round(k * config.control_period, 9)
         theta, omega = plant.joint_positions(), plant.joint_velocities()
-        ref, currents = controller.command(plant.t, theta, omega)
-        record.sample(k, plant, ref, currents)
+        ref, currents = controller.command(t, theta, omega)
+        record.sample(k, plant, ref, currents, t)
         if k == n_control:
             break
         plant.set_currents(currents)

@@ -62,7 +62,7 @@ def urdf_from_model(model: Model) -> str:
     ys = [h[1] for h in hips.values()]
     size = (max(max(xs) - min(xs), 0.1), max(max(ys) - min(ys), 0.1), _BODY_THICKNESS)
     lines = ['<?xml version="1.0"?>',
-             f'<robot name={quoteattr(model.id)}>',
+             f'<robot name={quoteattr(model.name)}>',
              '  <material name="body"><color rgba="0.6 0.6 0.65 1"/></material>',
              '  <material name="link"><color rgba="0.2 0.4 0.8 1"/></material>',
              '  <material name="foot"><color rgba="0.1 0.7 0.2 1"/></material>']

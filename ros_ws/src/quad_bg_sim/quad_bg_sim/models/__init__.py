@@ -36,7 +36,7 @@ class Model:
     :param parameters: every table value (graph parameters and the rest).
     """
 
-    id: str
+    name: str
     graph: BondGraph
     legs: tuple[str, ...]
     parts: tuple[JointParts, ...]
@@ -53,7 +53,7 @@ class Model:
     initial_states: Callable[['Model', Mapping[str, float]], dict[str, float]] | None = None
 
     def initial_values(self, angles: Mapping[str, float]) -> dict[str, float]:
-        """Initial values of the states that depend on the initial joint angles."""
+        """Return the initial values of the states that depend on the initial joint angles."""
         return self.initial_states(self, angles) if self.initial_states else {}
 
     @property

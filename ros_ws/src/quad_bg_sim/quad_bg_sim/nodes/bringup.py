@@ -166,7 +166,7 @@ def _bringup(args: argparse.Namespace) -> int:
     model = build_model(args.model, overrides=overrides)
     gait = resolve_gait(model, args.gait, mirrored=args.mirrored)
     gait_name = gait.name[:-len('_mirrored')] if args.mirrored else gait.name
-    out = Path(args.out or f'out/bringup_{model.id}_{gait_name}')
+    out = Path(args.out or f'out/bringup_{model.name}_{gait_name}')
     out.mkdir(parents=True, exist_ok=True)
     if args.record and Path(args.record).exists():
         raise ValueError(f'--record {args.record}: already exists (the recorder writes a new '
@@ -197,7 +197,7 @@ def _bringup(args: argparse.Namespace) -> int:
         stale.unlink(missing_ok=True)
 
     sim_argv = [str(sim), '--ros-args']
-    for name, value in (('model', model.id), ('duration', float(args.duration)),
+    for name, value in (('model', model.name), ('duration', float(args.duration)),
                         ('real_time_factor', float(args.rtf)),
                         ('publish_rate', float(args.rate)), ('initial_gait', gait_name),
                         ('metrics_file', str(metrics_file)), ('record_file', str(record_file)),
@@ -210,7 +210,7 @@ def _bringup(args: argparse.Namespace) -> int:
             f"'{k}={v!r}'" for k, v in overrides.items()) + ']']
     if args.mirrored:
         sim_argv += _param('initial_angles', list(gait.reference(0.0, model.joints)[0]))
-    gait_argv = [str(gait_exe), '--ros-args'] + _param('model', model.id)
+    gait_argv = [str(gait_exe), '--ros-args'] + _param('model', model.name)
     if gait_exe_name == 'gait':
         gait_argv += _param('gait', gait_name)
     if args.mirrored:
@@ -219,7 +219,7 @@ def _bringup(args: argparse.Namespace) -> int:
     timeout = args.timeout or (120.0 + args.duration * (5.0 if args.rtf == 0 else
                                                         2.0 / args.rtf))
     pace = 'lockstep' if args.rtf == 0 else f'real-time factor {args.rtf:g}'
-    print(f'bringup: {model.id} {gait_name}, {args.duration:g} s at {pace}, domain '
+    print(f'bringup: {model.name} {gait_name}, {args.duration:g} s at {pace}, domain '
           f'{env["ROS_DOMAIN_ID"]}; output in {out}', file=sys.stderr)
     children: list[Child] = []
     try:

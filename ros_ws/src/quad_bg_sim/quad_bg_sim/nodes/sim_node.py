@@ -41,6 +41,9 @@ Published topics (relative names; rate = ``publish_rate``, 500 Hz by default, un
 - ``robot_markers`` (visualization_msgs/MarkerArray, ``marker_rate`` Hz of wall time, 30):
   body box, links, feet (green stance, orange swing) in ``odom``: RViz or Foxglove show the
   robot with no TF tree.
+- ``sim_info`` (std_msgs/String, transient local, once): JSON of the run's settings: model,
+  parameter tables and values, physics step, control (publish) period, integration method, so a
+  bag carries what ``compare`` needs to flag runs whose parameters differ.
 - ``robot_description`` (std_msgs/String, transient local, once): URDF of the model
   (quad_bg_sim/urdf.py).
 
@@ -269,7 +272,7 @@ class SimNode(Node):
         values = declare_parameters(self, SPECS, defaults)
         s = self.settings = settings_from(values)
         model = self.model = build_model(s.model, s.params_files, s.overrides)
-        gait = resolve_gait(model, s.initial_gait or default_gait(model.id))
+        gait = resolve_gait(model, s.initial_gait or default_gait(model.name))
         if s.initial_angles is not None:
             if len(s.initial_angles) != len(model.joints):
                 raise ValueError(f'parameter initial_angles: {len(s.initial_angles)} angles for '
@@ -278,7 +281,7 @@ class SimNode(Node):
         else:
             self.initial_angles = gait.reference(0.0, model.joints)[0]
         self.gait = gait
-        self.get_logger().info(f"deriving the equations of model '{model.id}'...")
+        self.get_logger().info(f"deriving the equations of model '{model.name}'...")
         wall = time.perf_counter()
         self.plant = Plant(model, step=s.physics_step, method=s.method,
                            initial_angles=self.initial_angles)
@@ -296,7 +299,11 @@ class SimNode(Node):
         self.messages = cv.StateMessages(model.joints, self.observer.legs,
                                          self.observer.traction_axes, self.plant.power_names)
 
-        state_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+        # One second of history: a reliable subscriber (the recorder) that falls behind by up
+        # to a second still gets every state; a shallow history would overwrite unacknowledged
+        # samples.
+        state_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST,
+                               depth=max(10, int(math.ceil(s.publish_rate))),
                                reliability=ReliabilityPolicy.RELIABLE)
         command_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
                                  reliability=ReliabilityPolicy.RELIABLE)
@@ -312,6 +319,7 @@ class SimNode(Node):
         self.pub_energy = self.create_publisher(Float64MultiArray, 'energy', state_qos)
         self.pub_markers = self.create_publisher(MarkerArray, 'robot_markers', 10)
         self.pub_description = self.create_publisher(String, 'robot_description', latched)
+        self.pub_info = self.create_publisher(String, 'sim_info', latched)
         # 500-1000 messages/s each: served by a TopicPump thread, not by the executor. The
         # references only feed the run record, kept only when a file is to be written.
         self.recording = bool(s.metrics_file or s.record_file)
@@ -327,6 +335,12 @@ class SimNode(Node):
         self.create_service(Trigger, 'reset', self._on_reset)
         self.create_service(SetBool, 'pause', self._on_pause)
         self.pub_description.publish(cv.description_msg(urdf_from_model(model)))
+        self.pub_info.publish(String(data=json.dumps({
+            'model': model.name, 'tables': list(model.tables),
+            'parameters': dict(model.parameters), 'physics_step_s': s.physics_step,
+            'control_period_s': s.substeps * s.physics_step, 'method': s.method,
+            'body_mass_kg': model.parameters.get('M_b'),
+            'gravity': model.parameters.get('g', 9.81)})))
         self._state_publishers = [p for p in (self.pub_clock, self.pub_joints, self.pub_odom,
                                               self.pub_contacts, self.pub_power,
                                               self.pub_energy) if p is not None]

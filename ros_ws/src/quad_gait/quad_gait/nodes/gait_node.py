@@ -21,6 +21,7 @@ its watchdog zeroes the currents when the commands stop.
 """
 
 import gc
+import json
 import math
 import sys
 import threading
@@ -30,9 +31,9 @@ import numpy as np
 import rclpy
 from rclpy.executors import ExternalShutdownException, ShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 
 from quad_gait.config import config_path
 from quad_gait.gaits import Gait, load_gaits
@@ -170,6 +171,16 @@ class GaitNode(Node):
                          reliability=ReliabilityPolicy.RELIABLE)
         self._currents = self.create_publisher(Float64MultiArray, 'motor_currents', 10)
         self._references = self.create_publisher(JointState, 'joint_references', 10)
+        latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                             reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        # What a bag needs to know of this gait: its name, legs and servo settings (JSON).
+        self._info = self.create_publisher(String, 'gait_info', latched)
+        self._info.publish(String(data=json.dumps({
+            'gait': gait.name, 'gait_description': gait.describe(), 'mirrored': p['mirrored'],
+            'step_period_s': period, 'start_delay_s': p['start_delay'],
+            'natural_frequency': p['natural_frequency'], 'damping_ratio': p['damping_ratio'],
+            'current_limit': p['current_limit']})))
         # One state per publish tick (500-1000/s): a TopicPump serves it, not the executor.
         self.pump = TopicPump(self, [self.create_subscription(
             JointState, 'joint_states', self._on_state, qos,

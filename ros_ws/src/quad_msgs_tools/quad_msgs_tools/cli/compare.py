@@ -1,33 +1,25 @@
-"""``compare``: run several gaits offline and write their comparison (table, metrics, figures)."""
+"""``compare``: compare runs, from bags or simulated offline: table, metrics and figures."""
 
-import argparse
 import sys
-from typing import NoReturn
 
-from quad_bg_sim.cli.common import guarded
+from quad_bg_sim.cli.common import guarded, OneLineParser
 from quad_bg_sim.models import MODELS
 
+from ..bag_record import records_from_bags
 from ..compare import (check_output_dir, offline_configs, parse_gaits, run_offline,
                        write_comparison)
+from ..errors import BagError
 
 PROG = 'compare'
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse with its errors on one line (no usage block), exit status 2."""
-
-    def error(self, message: str) -> NoReturn:
-        print(f'{self.prog}: error: {message} (see --help)', file=sys.stderr)
-        raise SystemExit(2)
-
-
-def _parser() -> argparse.ArgumentParser:
-    p = _Parser(
+def _parser() -> OneLineParser:
+    p = OneLineParser(
         prog=PROG,
-        description='Compare gaits: run each one offline (no DDS, deterministic) and write '
-                    'DIR/comparison.md, DIR/metrics.json and PNG figures (body x, x-y path, '
-                    'link angles per gait); the table is printed too.')
-    p.add_argument('bags', nargs='*', metavar='BAG', help=argparse.SUPPRESS)
+        description='Compare runs recorded in bags, or gaits simulated offline (no DDS, '
+                    'deterministic), and write DIR/comparison.md, DIR/metrics.json and PNG '
+                    'figures (body x, x-y path, link angles per run); the table is printed too.')
+    p.add_argument('bags', nargs='*', metavar='BAG', help='bag directories (or .mcap files)')
     p.add_argument('--offline', action='store_true', help='simulate the gaits offline')
     p.add_argument('--gaits', default='trot,pace,bound,amble',
                    help='comma-separated gait names (default trot,pace,bound,amble)')
@@ -53,17 +45,23 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
 
     def body() -> int:
+        if args.bags and args.offline:
+            raise ValueError('give bags or --offline, not both')
+        if not args.bags and not args.offline:
+            raise ValueError('nothing to compare: give bags or --offline')
         if args.bags:
-            raise ValueError(f"comparing bags ('{args.bags[0]}') is not available yet;"
-                             ' use --offline')
-        if not args.offline:
-            raise ValueError('nothing to compare: give --offline')
-        # Every input is checked before the first run, so a typo costs no simulation time.
-        configs = offline_configs(parse_gaits(args.gaits), model=args.model,
-                                  duration=args.duration, physics_step=args.step,
-                                  control_period=args.control_period)
-        out = check_output_dir(args.out)
-        records = run_offline(configs, None if args.quiet else _progress)
+            out = check_output_dir(args.out)
+            try:
+                records = records_from_bags(args.bags)
+            except BagError as exc:
+                raise ValueError(str(exc)) from None
+        else:
+            # Every input is checked before the first run, so a typo costs no simulation time.
+            configs = offline_configs(parse_gaits(args.gaits), model=args.model,
+                                      duration=args.duration, physics_step=args.step,
+                                      control_period=args.control_period)
+            out = check_output_dir(args.out)
+            records = run_offline(configs, None if args.quiet else _progress)
         result = write_comparison(records, out)
         print(result.table)
         for difference in result.differences:

@@ -1,0 +1,232 @@
+"""
+A recorded run as a :class:`~quad_bg_sim.record.RunRecord`.
+
+Bags then go through the same metrics and plots as offline runs.
+
+Topics read (relative names under an optional namespace; see quad_bg_sim/nodes/sim_node.py):
+``joint_states`` (the samples: stamp = simulation time), ``joint_references`` and
+``motor_currents`` (matched to the state they answer by stamp), ``odom`` (by stamp),
+``foot_contacts`` and ``energy`` (labelled arrays with no stamp: matched to the state published
+just before them), and the transient-local ``sim_info`` / ``gait_info`` JSON strings (model,
+gait, parameters) when the bag has them. Messages are decoded with mcap_ros2 from the schema
+stored in the bag (no rclpy).
+"""
+
+import bisect
+import json
+import math
+from pathlib import Path
+from typing import Any, Iterable
+
+from mcap.records import Schema
+from mcap_ros2.decoder import DecoderFactory
+import numpy as np
+
+from quad_bg_sim.record import RunRecord
+from quad_msgs_tools.errors import BagError
+from quad_msgs_tools.reader import BagReader
+
+STAMP_PREFIX = 'stamp='
+
+
+class RunDataError(BagError):
+    """A bag that lacks what a run record needs (one line, naming the bag and the topic)."""
+
+
+def _ns(stamp: Any) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def _stamp_label_ns(label: str) -> int | None:
+    if not label.startswith(STAMP_PREFIX):
+        return None
+    sec, _, nsec = label[len(STAMP_PREFIX):].partition('.')
+    return int(sec) * 1_000_000_000 + int(nsec)
+
+
+def _labelled(msg: Any) -> tuple[list[str], list[float], int | None]:
+    labels = [d.label for d in msg.layout.dim]
+    stamp = None
+    if labels and labels[-1].startswith(STAMP_PREFIX):
+        stamp = _stamp_label_ns(labels.pop())
+    return labels, list(msg.data), stamp
+
+
+def _decoders(reader: BagReader) -> dict[str, Any]:
+    factory = DecoderFactory()
+    out = {}
+    for i, (name, (encoding, text)) in enumerate(reader.definitions().items()):
+        decoder = factory.decoder_for('cdr', Schema(id=i + 1, name=name, encoding=encoding,
+                                                    data=text.encode()))
+        if decoder is not None:
+            out[name] = decoder
+    return out
+
+
+def _topic(reader: BagReader, name: str, namespace: str) -> str | None:
+    full = f"{namespace.rstrip('/')}/{name}" if namespace else f'/{name}'
+    return full if full in reader.topics else None
+
+
+def _yaw(q: Any) -> float:
+    return math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
+
+
+def record_from_bag(path: str | Path, namespace: str = '') -> RunRecord:
+    """
+    Read a bag recorded from the node graph into a run record.
+
+    :raises RunDataError: the bag has no ``joint_states``, or they carry no joints.
+    :raises BagError: the bag itself cannot be read.
+    """
+    reader = BagReader(path)
+    topics = {n: _topic(reader, n, namespace) for n in (
+        'joint_states', 'joint_references', 'motor_currents', 'odom', 'foot_contacts',
+        'energy', 'sim_info', 'gait_info')}
+    if topics['joint_states'] is None:
+        raise RunDataError(f'{path}: no joint_states topic; not a recording of the simulator')
+    decode = _decoders(reader)
+    wanted = [t for t in topics.values() if t]
+    by_topic: dict[str, list[tuple[int, Any]]] = {t: [] for t in wanted}
+    for m in reader.messages(wanted):
+        by_topic[m.topic].append((m.log_time, decode[m.type_name](m.data)))
+    states = by_topic[topics['joint_states']]
+    if not states or not states[0][1].name:
+        raise RunDataError(f'{path}: joint_states has no messages with joint names')
+    joints = tuple(states[0][1].name)
+    info = _info(by_topic, topics)
+    t = np.array([_ns(s.header.stamp) for _, s in states], dtype=np.int64)
+    n = len(states)
+    index_of = {int(v): i for i, v in enumerate(t)}
+
+    def by_stamp(topic: str | None, values) -> np.ndarray | None:
+        if topic is None:
+            return None
+        out = np.full((n, len(joints)), np.nan)
+        for _, msg in by_topic[topic]:
+            stamp, row = values(msg)
+            i = index_of.get(stamp)
+            if i is not None and row is not None and len(row) == len(joints):
+                out[i] = row
+        return out
+
+    theta = np.array([list(s.position) for _, s in states])
+    omega = np.array([list(s.velocity) for _, s in states])
+    reference = by_stamp(topics['joint_references'],
+                         lambda m: (_ns(m.header.stamp), list(m.position)))
+    currents = by_stamp(topics['motor_currents'], _command_row)
+    body = np.zeros((n, 6))
+    if topics['odom']:
+        for _, msg in by_topic[topics['odom']]:
+            i = index_of.get(_ns(msg.header.stamp))
+            if i is not None:
+                p, tw = msg.pose.pose, msg.twist.twist
+                body[i] = [p.position.x, p.position.y, _yaw(p.orientation), tw.linear.x,
+                           tw.linear.y, tw.angular.z]
+        body[:, 2] = np.unwrap(body[:, 2])
+    state_log = [log for log, _ in states]
+    legs, stance, slip = _contacts(by_topic.get(topics['foot_contacts'] or '', []),
+                                   state_log, n)
+    power_names, energies, stored, residual = _energies(
+        by_topic.get(topics['energy'] or '', []), state_log, n)
+    meta: dict[str, Any] = {'source': str(path), 'bag': True}
+    meta.update(info)
+    return RunRecord(
+        model=str(info.get('model', 'unknown')), gait=info.get('gait'), joints=joints,
+        legs=legs, walking=bool(legs), power_names=power_names, t=(t - t[0]) / 1e9,
+        theta=theta, omega=omega,
+        reference=theta.copy() if reference is None else _fill(reference, theta),
+        currents=np.zeros_like(theta) if currents is None else _fill(currents, 0 * theta),
+        body=body, stance=stance, slip=slip, energies=energies, stored=stored,
+        residual=residual, meta=meta)
+
+
+def _command_row(msg: Any) -> tuple[int | None, list[float]]:
+    _, data, stamp = _labelled(msg)
+    return stamp, data
+
+
+def _fill(values: np.ndarray, default: np.ndarray) -> np.ndarray:
+    # A sample with no matching message (the first state, before any answer) keeps the default.
+    missing = np.isnan(values)
+    values[missing] = default[missing]
+    return values
+
+
+def _nearest_state(state_log: list[int], log_time: int) -> int:
+    # Arrays carry no stamp: they belong to the state published just before them.
+    return max(0, bisect.bisect_right(state_log, log_time) - 1)
+
+
+def _contacts(messages: list[tuple[int, Any]], state_log: list[int], n: int):
+    if not messages:
+        return (), np.zeros((n, 0), dtype=bool), np.zeros((n, 0))
+    labels, _, _ = _labelled(messages[0][1])
+    legs = tuple(dict.fromkeys(label.split('/')[0] for label in labels))
+    stance = np.zeros((n, len(legs)), dtype=bool)
+    slip = np.zeros((n, len(legs)))
+    for log, msg in messages:
+        names, data, _ = _labelled(msg)
+        values = dict(zip(names, data))
+        i = _nearest_state(state_log, log)
+        for k, leg in enumerate(legs):
+            stance[i, k] = values.get(f'{leg}/stance', 0.0) > 0.5
+            axes = [v for key, v in values.items() if key.startswith(f'{leg}/slip')]
+            slip[i, k] = math.hypot(*axes) if axes else 0.0
+    return legs, stance, slip
+
+
+def _energies(messages: list[tuple[int, Any]], state_log: list[int], n: int):
+    if not messages:
+        return (), np.zeros((n, 0)), np.zeros(n), np.zeros(n)
+    labels, _, _ = _labelled(messages[0][1])
+    groups = tuple(k for k in labels if k not in ('stored_change', 'power_balance_residual'))
+    energies = np.full((n, len(groups)), np.nan)
+    stored = np.full(n, np.nan)
+    residual = np.zeros(n)
+    for log, msg in messages:
+        names, data, _ = _labelled(msg)
+        values = dict(zip(names, data))
+        i = _nearest_state(state_log, log)
+        energies[i] = [values.get(k, np.nan) for k in groups]
+        stored[i] = values.get('stored_change', np.nan)
+        residual[i] = values.get('power_balance_residual', 0.0)
+    # Cumulative quantities: a sample without its message repeats the previous value.
+    for column in (*energies.T, stored):
+        _forward_fill(column)
+    return groups, energies, stored, residual
+
+
+def _forward_fill(column: np.ndarray) -> None:
+    last = 0.0
+    for i, v in enumerate(column):
+        if np.isnan(v):
+            column[i] = last
+        else:
+            last = v
+
+
+def _info(by_topic: dict[str, list], topics: dict[str, str | None]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key in ('sim_info', 'gait_info'):
+        topic = topics[key]
+        for _, msg in by_topic.get(topic, []) if topic else []:
+            try:
+                doc = json.loads(msg.data)
+            except ValueError:
+                continue
+            if isinstance(doc, dict):
+                out.update(doc)
+    return out
+
+
+def records_from_bags(paths: Iterable[str | Path]) -> dict[str, RunRecord]:
+    """Read several bags, labelled by directory name (made unique)."""
+    out: dict[str, RunRecord] = {}
+    for path in paths:
+        label = Path(path).name or str(path)
+        base, k = label, 2
+        while label in out:
+            label, k = f'{base}_{k}', k + 1
+        out[label] = record_from_bag(path)
+    return out
