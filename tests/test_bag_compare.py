@@ -1,6 +1,8 @@
 """
-A recorded run of the node graph, read back from its bag: complete, readable by rosbags, and
-giving the offline runner's metrics through the one metrics code path.
+A recorded run of the node graph, read back from its bag.
+
+The bag is complete, readable by rosbags, and gives the offline runner's metrics through the
+one metrics code path.
 
 The graph runs in lockstep (``--rtf 0``), so the run is the offline run whatever the load on the
 machine; real-time runs are covered by test_nodes_graph.py.

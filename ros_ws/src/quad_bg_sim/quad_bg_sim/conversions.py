@@ -92,7 +92,7 @@ def labelled_array(labels: Sequence[str] | list[MultiArrayDimension], values: Se
 
     :param labels: element names, or dimensions made once by :func:`labelled_layout_dims`.
     :param values: the data, one value per label.
-    :param answers_ns: stamp of the state this message answers (commands only).
+    :param answers_ns: stamp of the state this message answers or belongs to.
     """
     msg = Float64MultiArray()
     dims = labels if labels and isinstance(labels[0], MultiArrayDimension) else \
@@ -704,6 +704,8 @@ class StateMessages:
                                             [0.0] * 5 * len(legs)) if legs else None
         self.motor_power = labelled_array(joints, [0.0] * len(joints))
         self.energy = labelled_array(energy_labels(power_names), [0.0] * (len(power_names) + 2))
+        self._arrays = [m for m in (self.foot_contacts, self.motor_power, self.energy) if m]
+        self._labels = [list(m.layout.dim) for m in self._arrays]
 
     def fill(self, obs: Observation) -> 'StateMessages':
         """Write ``obs`` into every message and return self."""
@@ -724,6 +726,11 @@ class StateMessages:
             self.foot_contacts.data = contact_values(obs).tolist()
         self.motor_power.data = obs.drive_power.tolist()
         self.energy.data = energy_values(obs).tolist()
+        # The arrays have no header: a last, empty dimension names the state they belong to
+        # (the convention of motor_currents), so a bag reader can match them exactly.
+        time_dim = MultiArrayDimension(label=stamp_label(obs.ns), size=0, stride=0)
+        for msg, labels in zip(self._arrays, self._labels):
+            msg.layout.dim = labels + [time_dim]
         return self
 
 

@@ -6,9 +6,11 @@ Bags then go through the same metrics and plots as offline runs.
 Topics read (relative names under an optional namespace; see quad_bg_sim/nodes/sim_node.py):
 ``joint_states`` (the samples: stamp = simulation time), ``joint_references`` and
 ``motor_currents`` (matched to the state they answer by stamp), ``odom`` (by stamp),
-``foot_contacts`` and ``energy`` (labelled arrays with no stamp: matched to the state published
-just before them), and the transient-local ``sim_info`` / ``gait_info`` JSON strings (model,
-gait, parameters) when the bag has them. Messages are decoded with mcap_ros2 from the schema
+``foot_contacts`` and ``energy`` (labelled arrays whose last dimension names their state's
+stamp; without one, the state logged just before them), and the transient-local
+``sim_info`` / ``gait_info`` JSON strings (model, gait, parameters) when the bag has them. A
+state published more than once (the simulator repeats its first state while it waits for the
+gait node) counts once, its last copy. Messages are decoded with mcap_ros2 from the schema
 stored in the bag (no rclpy).
 """
 
@@ -90,7 +92,8 @@ def record_from_bag(path: str | Path, namespace: str = '') -> RunRecord:
     by_topic: dict[str, list[tuple[int, Any]]] = {t: [] for t in wanted}
     for m in reader.messages(wanted):
         by_topic[m.topic].append((m.log_time, decode[m.type_name](m.data)))
-    states = by_topic[topics['joint_states']]
+    latest = {_ns(msg.header.stamp): (log, msg) for log, msg in by_topic[topics['joint_states']]}
+    states = [latest[stamp] for stamp in sorted(latest)]
     if not states or not states[0][1].name:
         raise RunDataError(f'{path}: joint_states has no messages with joint names')
     joints = tuple(states[0][1].name)
@@ -124,11 +127,11 @@ def record_from_bag(path: str | Path, namespace: str = '') -> RunRecord:
                 body[i] = [p.position.x, p.position.y, _yaw(p.orientation), tw.linear.x,
                            tw.linear.y, tw.angular.z]
         body[:, 2] = np.unwrap(body[:, 2])
-    state_log = [log for log, _ in states]
+    sample_of = _StateIndex(index_of, [log for log, _ in states])
     legs, stance, slip = _contacts(by_topic.get(topics['foot_contacts'] or '', []),
-                                   state_log, n)
+                                   sample_of, n)
     power_names, energies, stored, residual = _energies(
-        by_topic.get(topics['energy'] or '', []), state_log, n)
+        by_topic.get(topics['energy'] or '', []), sample_of, n)
     meta: dict[str, Any] = {'source': str(path), 'bag': True}
     meta.update(info)
     return RunRecord(
@@ -153,12 +156,19 @@ def _fill(values: np.ndarray, default: np.ndarray) -> np.ndarray:
     return values
 
 
-def _nearest_state(state_log: list[int], log_time: int) -> int:
-    # Arrays carry no stamp: they belong to the state published just before them.
-    return max(0, bisect.bisect_right(state_log, log_time) - 1)
+class _StateIndex:
+    """Which sample a labelled array belongs to: by its stamp label, else by log time."""
+
+    def __init__(self, index_of: dict[int, int], state_log: list[int]) -> None:
+        self.index_of, self.state_log = index_of, state_log
+
+    def __call__(self, stamp: int | None, log_time: int) -> int | None:
+        if stamp is not None:
+            return self.index_of.get(stamp)
+        return max(0, bisect.bisect_right(self.state_log, log_time) - 1)
 
 
-def _contacts(messages: list[tuple[int, Any]], state_log: list[int], n: int):
+def _contacts(messages: list[tuple[int, Any]], sample_of: _StateIndex, n: int):
     if not messages:
         return (), np.zeros((n, 0), dtype=bool), np.zeros((n, 0))
     labels, _, _ = _labelled(messages[0][1])
@@ -166,9 +176,11 @@ def _contacts(messages: list[tuple[int, Any]], state_log: list[int], n: int):
     stance = np.zeros((n, len(legs)), dtype=bool)
     slip = np.zeros((n, len(legs)))
     for log, msg in messages:
-        names, data, _ = _labelled(msg)
+        names, data, stamp = _labelled(msg)
         values = dict(zip(names, data))
-        i = _nearest_state(state_log, log)
+        i = sample_of(stamp, log)
+        if i is None:
+            continue
         for k, leg in enumerate(legs):
             stance[i, k] = values.get(f'{leg}/stance', 0.0) > 0.5
             axes = [v for key, v in values.items() if key.startswith(f'{leg}/slip')]
@@ -176,7 +188,7 @@ def _contacts(messages: list[tuple[int, Any]], state_log: list[int], n: int):
     return legs, stance, slip
 
 
-def _energies(messages: list[tuple[int, Any]], state_log: list[int], n: int):
+def _energies(messages: list[tuple[int, Any]], sample_of: _StateIndex, n: int):
     if not messages:
         return (), np.zeros((n, 0)), np.zeros(n), np.zeros(n)
     labels, _, _ = _labelled(messages[0][1])
@@ -185,9 +197,11 @@ def _energies(messages: list[tuple[int, Any]], state_log: list[int], n: int):
     stored = np.full(n, np.nan)
     residual = np.zeros(n)
     for log, msg in messages:
-        names, data, _ = _labelled(msg)
+        names, data, stamp = _labelled(msg)
         values = dict(zip(names, data))
-        i = _nearest_state(state_log, log)
+        i = sample_of(stamp, log)
+        if i is None:
+            continue
         energies[i] = [values.get(k, np.nan) for k in groups]
         stored[i] = values.get('stored_change', np.nan)
         residual[i] = values.get('power_balance_residual', 0.0)

@@ -121,6 +121,28 @@ def check_mcap_start(path: pathlib.Path, stream: IO[bytes], size: int) -> tuple[
     return profile, library, end
 
 
+def open_ros2_mcap(path: pathlib.Path) -> tuple[IO[bytes], int, str, int]:
+    """
+    Open an MCAP file and check its start and its ``ros2`` profile.
+
+    :return: the open stream (the caller closes it), its size, the writing library, and the
+        offset of the first record after the header.
+    :raises BagError: it cannot be opened, or it is no ROS 2 MCAP file.
+    """
+    try:
+        stream = open(path, 'rb')
+    except OSError as exc:
+        raise BagError(f'{path}: cannot open: {exc.strerror}') from None
+    try:
+        size = os.fstat(stream.fileno()).st_size
+        profile, library, start = check_mcap_start(path, stream, size)
+        _check_profile(path, profile)
+    except BaseException:
+        stream.close()
+        raise
+    return stream, size, library, start
+
+
 def _check_profile(path: pathlib.Path, profile: str) -> None:
     if profile != 'ros2':
         raise ProfileError(f"{path}: MCAP profile is '{profile}', not a ROS 2 bag "
@@ -165,14 +187,8 @@ def read_mcap_summary(path: str | os.PathLike) -> McapSummary:
     path = pathlib.Path(path)
     from mcap.exceptions import McapError
     from mcap.reader import make_reader
-    try:
-        stream = open(path, 'rb')
-    except OSError as exc:
-        raise BagError(f'{path}: cannot open: {exc.strerror}') from None
+    stream, size, library, _ = open_ros2_mcap(path)
     with stream:
-        size = os.fstat(stream.fileno()).st_size
-        profile, library, _ = check_mcap_start(path, stream, size)
-        _check_profile(path, profile)
         stream.seek(max(0, size - len(fmt.MAGIC) - _FOOTER_RECORD))
         tail = stream.read()
         if (size < 2 * len(fmt.MAGIC) + _FOOTER_RECORD or tail[-len(fmt.MAGIC):] != fmt.MAGIC

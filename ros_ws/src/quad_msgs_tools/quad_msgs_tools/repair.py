@@ -32,7 +32,7 @@ from quad_msgs_tools.metadata import (
     BagMetadata, FileInformation, from_dict, METADATA_FILE, read_metadata_file,
     serialized_metadata, TopicInformation, TopicMetadata, write_metadata_file)
 from quad_msgs_tools.qos import load_profiles
-from quad_msgs_tools.reader import _check_profile, check_channel_types, check_mcap_start
+from quad_msgs_tools.reader import check_channel_types, open_ros2_mcap
 from quad_msgs_tools.writer import file_index, McapFileWriter
 
 BACKUP_DIR = 'unrepaired'
@@ -83,14 +83,8 @@ def salvage_file(path: str | os.PathLike) -> Salvage:
     :raises ProfileError: not a ``ros2`` profile file.
     """
     path = pathlib.Path(path)
-    try:
-        stream = open(path, 'rb')
-    except OSError as exc:
-        raise BagError(f'{path}: cannot open: {exc.strerror}') from None
+    stream, size, _, start = open_ros2_mcap(path)
     with stream:
-        size = os.fstat(stream.fileno()).st_size
-        profile, _, start = check_mcap_start(path, stream, size)
-        _check_profile(path, profile)
         stream.seek(0)
         buf = stream.read()
         out = Salvage(path, size, good_bytes=start)

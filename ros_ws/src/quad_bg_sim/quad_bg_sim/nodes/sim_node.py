@@ -47,8 +47,9 @@ Published topics (relative names; rate = ``publish_rate``, 500 Hz by default, un
 - ``robot_description`` (std_msgs/String, transient local, once): URDF of the model
   (quad_bg_sim/urdf.py).
 
-Labelled arrays: ``layout.dim[i].label`` names ``data[i]`` (size 1, stride 1); see
-quad_bg_sim/conversions.py.
+Labelled arrays: ``layout.dim[i].label`` names ``data[i]`` (size 1, stride 1), and a last,
+empty dimension labelled ``stamp=<sec>.<nanosec>`` names the state they belong to (they have no
+header); see quad_bg_sim/conversions.py.
 
 Subscribed: ``motor_currents`` (std_msgs/Float64MultiArray, A, joint order; labels = joints or
 none; an optional last dimension labelled ``stamp=<sec>.<nanosec>`` names the joint_states
@@ -83,7 +84,7 @@ from typing import Any
 from nav_msgs.msg import Odometry
 import numpy as np
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
@@ -94,8 +95,8 @@ from std_srvs.srv import SetBool, Trigger
 from visualization_msgs.msg import MarkerArray
 
 from quad_gait.gaits import load_gaits
-from quad_gait.nodes import (declare_parameters, fail, node_defaults, ParameterSpec,
-                             PumpedCallbackGroup, TopicPump)
+from quad_gait.nodes import (declare_parameters, ExecutorThread, fail, node_defaults,
+                             ParameterSpec, PumpedCallbackGroup, TopicPump)
 
 from .. import conversions as cv
 from ..bondgraph.integrate import METHODS
@@ -759,7 +760,6 @@ def main(argv: list[str] | None = None) -> int:
     sys.setswitchinterval(SWITCH_INTERVAL)
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node = None
-    executor = None
     pump = None
     spinner = None
     code = 0
@@ -776,11 +776,7 @@ def main(argv: list[str] | None = None) -> int:
         stop = node.stop_event
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: stop.set())
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        spinner = threading.Thread(target=_spin, args=(executor,), name='executor',
-                                   daemon=True)
-        spinner.start()
+        spinner = ExecutorThread(node)
         pump = threading.Thread(target=node.pump.run, name='pump', daemon=True)
         pump.start()
         node.start()
@@ -799,22 +795,12 @@ def main(argv: list[str] | None = None) -> int:
             node.pump.stop()
             if pump is not None:
                 pump.join(1.0)
-        if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
         if spinner is not None:
-            # A thread still inside rcl at interpreter exit aborts the process.
-            spinner.join(1.0)
+            spinner.stop()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
     return code
-
-
-def _spin(executor: SingleThreadedExecutor) -> None:
-    try:
-        executor.spin()
-    except (ExternalShutdownException, rclpy.executors.ShutdownException):
-        pass
 
 
 if __name__ == '__main__':

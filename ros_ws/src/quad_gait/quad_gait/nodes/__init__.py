@@ -25,6 +25,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rclpy.callback_groups import CallbackGroup
 from rclpy.exceptions import (InvalidHandle, InvalidParameterTypeException,
                               InvalidParameterValueException, ParameterException)
+from rclpy.executors import ExternalShutdownException, ShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -131,6 +132,33 @@ def declare_parameters(node: Node, specs: Sequence[ParameterSpec],
             raise ValueError(f'parameter {spec.name}: {exc}') from None
         values[spec.name] = param.value
     return values
+
+
+class ExecutorThread:
+    """
+    A single-threaded executor spinning continuously in a thread of its own.
+
+    It serves what is not high-rate (services, parameter requests); :meth:`stop` ends it
+    before the node is destroyed, since a thread still inside rcl at interpreter exit aborts the
+    process.
+    """
+
+    def __init__(self, node: Node) -> None:
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(node)
+        self._thread = threading.Thread(target=self._spin, name='executor', daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        try:
+            self.executor.spin()
+        except (ExternalShutdownException, ShutdownException):
+            pass
+
+    def stop(self) -> None:
+        """Shut the executor down and wait (briefly) for its thread."""
+        self.executor.shutdown(timeout_sec=1.0)
+        self._thread.join(1.0)
 
 
 def fail(prog: str, message: str, code: int = 2) -> NoReturn:

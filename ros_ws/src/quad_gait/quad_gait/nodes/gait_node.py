@@ -24,12 +24,11 @@ import gc
 import json
 import math
 import sys
-import threading
 from typing import Sequence
 
 import numpy as np
 import rclpy
-from rclpy.executors import ExternalShutdownException, ShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -37,8 +36,8 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 
 from quad_gait.config import config_path
 from quad_gait.gaits import Gait, load_gaits
-from quad_gait.nodes import (declare_parameters, fail, node_defaults, ParameterSpec,
-                             PumpedCallbackGroup, TopicPump)
+from quad_gait.nodes import (declare_parameters, ExecutorThread, fail, node_defaults,
+                             ParameterSpec, PumpedCallbackGroup, TopicPump)
 from quad_gait.servo import JointServo, load_servo, ServoGains
 
 DEFAULTS_FILE = 'gait_node.yaml'
@@ -262,7 +261,6 @@ def main(argv: list[str] | None = None, gait: str | None = None, prog: str = 'ga
     """Run the gait node (``gait`` fixes the executable's gait)."""
     rclpy.init(args=argv)
     node = None
-    executor = None
     spinner = None
     try:
         try:
@@ -273,30 +271,17 @@ def main(argv: list[str] | None = None, gait: str | None = None, prog: str = 'ga
         gc.collect()
         gc.freeze()
         # The executor serves the parameter services; the pump, in this thread, the states.
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        spinner = threading.Thread(target=_spin, args=(executor,), name='executor', daemon=True)
-        spinner.start()
+        spinner = ExecutorThread(node)
         node.pump.run()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
         if spinner is not None:
-            # A thread still inside rcl at interpreter exit aborts the process.
-            spinner.join(1.0)
+            spinner.stop()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
-
-
-def _spin(executor: SingleThreadedExecutor) -> None:
-    try:
-        executor.spin()
-    except (ExternalShutdownException, ShutdownException):
-        pass
 
 
 def trot_main() -> int:
