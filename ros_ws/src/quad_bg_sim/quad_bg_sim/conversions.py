@@ -177,10 +177,14 @@ class CommandGate:
     """
 
     def __init__(self, joints: Sequence[str], current_limit: float, watchdog_timeout: float,
-                 max_age: float) -> None:
+                 max_age: float, wall_timeout: float | None = None) -> None:
         self.joints = tuple(joints)
         self.current_limit = float(current_limit)
         self.watchdog_timeout = float(watchdog_timeout)
+        # Wall seconds without a command before the watchdog trips (default: the same
+        # timeout). In lockstep simulation time stops while the simulator waits, so a longer
+        # wall timeout keeps a merely slow (loaded) gait node from tripping it.
+        self.wall_timeout = self.watchdog_timeout if wall_timeout is None else float(wall_timeout)
         self.max_age_ns = ns_of_time(max_age)
         self._lock = threading.Condition()
         self._zero = np.zeros(len(self.joints))
@@ -322,7 +326,7 @@ class CommandGate:
         :return: (currents, shape (n,); ``'tripped'``, ``'recovered'`` or None).
         """
         with self._lock:
-            expired = (wall - self._arrival_wall > self.watchdog_timeout
+            expired = (wall - self._arrival_wall > self.wall_timeout
                        or (sim_ns - self._arrival_ns) * 1e-9 > self.watchdog_timeout)
             event = None
             if expired and not self._tripped and self._ever:

@@ -334,7 +334,7 @@ BAD_COMMANDS = {
     'duration not a number': (['--duration', 'ten'], 'ten'),
     'unwritable --out': (['--out', _blocked], 'a_file/out'),
     'unknown option': (['--no-such-option'], 'no-such-option'),
-    'a bag': (['some.mcap'], 'some.mcap'),
+    'a bag and --offline': (['some.mcap'], 'give bags or --offline, not both'),
 }
 
 
@@ -355,4 +355,16 @@ def test_command_bad_input_is_one_line_and_exit_2(installed_env, tmp_path, args,
 def test_command_without_offline_says_what_to_give(installed_env, tmp_path):
     result = compare(installed_env, '--gaits', 'trot', '--out', str(tmp_path / 'o'), timeout=60)
     assert result.returncode == 2
-    assert result.stderr.strip() == 'compare: error: nothing to compare: give --offline'
+    assert result.stderr.strip() == 'compare: error: nothing to compare: give bags or --offline'
+
+
+@pytest.mark.parametrize('content', [None, b'', b'\x89MCAP0\r\n', b'not a bag at all'])
+def test_command_on_a_bad_bag_is_one_line_and_exit_2(installed_env, tmp_path, content):
+    bag = tmp_path / 'run.mcap'
+    if content is not None:
+        bag.write_bytes(content)
+    result = compare(installed_env, str(bag), '--out', str(tmp_path / 'o'), timeout=60)
+    assert result.returncode == 2
+    assert 'Traceback' not in result.stderr and result.stdout == ''
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith('compare: error: ') and 'run.mcap' in lines[0]

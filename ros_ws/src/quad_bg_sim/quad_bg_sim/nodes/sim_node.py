@@ -14,10 +14,10 @@ subscriptions and takes every message as it arrives; an executor spinning contin
 services and the parameter services. Real-time modes: when the answer to the latest state is
 late, a tick waits for it up to ``command_grace`` of the period (only the slack the tick does
 not need). Lockstep (``real_time_factor`` 0): every tick waits for the answer to the state
-before it (up to the watchdog timeout; with the watchdog tripped it runs at real time until
-commands resume). With ``wait_for_commands`` the clock holds at t = 0 until the first valid
-command arrives (the state t = 0 is re-published at 10 Hz meanwhile, so a bag may hold it more
-than once), so the gait starts at its t = 0 as offline.
+before it (up to ``LOCKSTEP_WALL_TIMEOUT`` of wall time; with the watchdog tripped it runs at
+real time until commands resume). With ``wait_for_commands`` the clock holds at t = 0 until
+the first valid command arrives (the state t = 0 is re-published at 10 Hz meanwhile, so a bag
+may hold it more than once), so the gait starts at its t = 0 as offline.
 
 Published topics (relative names; rate = ``publish_rate``, 500 Hz by default, unless noted):
 
@@ -121,6 +121,9 @@ MAX_LAG = 0.05
 SWITCH_INTERVAL = 1e-3
 # Throttle period of repeated warnings, s.
 WARN_PERIOD = 5.0
+# In lockstep the simulator waits this long (wall s) for an answer before the watchdog trips:
+# a loaded machine can stall a gait node for longer than the 0.2 s of the real-time watchdog.
+LOCKSTEP_WALL_TIMEOUT = 2.0
 # After this many integrator failures, each within FAILURE_WINDOW_NS of the reset that
 # followed the previous one, the node stops retrying (ends the run, or pauses).
 MAX_FAILURES_IN_A_ROW = 3
@@ -292,7 +295,8 @@ class SimNode(Node):
                                              f'real-time factor {s.real_time_factor:g}'))
         self.observer = cv.Observer(self.plant)
         self.gate = cv.CommandGate(model.joints, s.current_limit, s.watchdog_timeout,
-                                   s.command_max_age)
+                                   s.command_max_age,
+                                   LOCKSTEP_WALL_TIMEOUT if s.lockstep else None)
         self.throttle = cv.Throttle(WARN_PERIOD)
         # The planar models have no height: draw them standing on their deepest foot.
         lift = 0.0 if model.spatial else cv.hip_height(model, self.initial_angles)
@@ -671,7 +675,7 @@ class SimNode(Node):
 
     def _wait_for_answer(self, ns: int) -> None:
         # In slices, so that reset and pause requests are served while waiting.
-        end = time.monotonic() + self.settings.watchdog_timeout * 1.01
+        end = time.monotonic() + self.gate.wall_timeout * 1.01
         while not self.stop_event.is_set() and self._requests.empty():
             left = end - time.monotonic()
             if left <= 0 or self.gate.wait_answer(ns, min(left, 0.01)):
