@@ -1,0 +1,803 @@
+"""
+docs/benchmarks.md from bench/results/*.json: every figure with the command that produced it.
+
+Nothing here measures: a section renders what its suite saved, and says so when the suite has
+not run. Figures are medians over the repeats the suite made (the count is given); where a
+comparison matters more than an absolute figure on a shared machine, it is given as a ratio of
+medians taken in the same session.
+"""
+
+import math
+import re
+from typing import Any, Callable
+
+from bench.common import DOC, load_results, results_dir, ROOT
+
+
+def _f(value: Any, digits: int = 3) -> str:
+    """Format a number with ``digits`` significant digits; a dash for a missing value."""
+    if value is None:
+        return '–'
+    if isinstance(value, bool):
+        return 'yes' if value else 'no'
+    if isinstance(value, int):
+        return str(value)
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return str(value)
+    if v != v:
+        return '–'
+    if v == 0:
+        return '0'
+    if v.is_integer() and abs(v) < 1e6:
+        return str(int(v))
+    if abs(v) >= 10 ** digits or abs(v) < 1e-3:
+        return f'{v:.{max(digits - 1, 1)}e}'
+    return f'{v:.{digits}g}'
+
+
+def _med(entry: dict, key: str) -> float | None:
+    """Return the median of a summary ``entry[key]`` (None when absent)."""
+    return (entry.get(key) or {}).get('median')
+
+
+def _ms(value: Any) -> str:
+    return '–' if value is None else _f(value * 1e3)
+
+
+def _table(header: list[str], rows: list[list[Any]]) -> str:
+    lines = ['| ' + ' | '.join(header) + ' |', '|' + '---|' * len(header)]
+    for row in rows:
+        lines.append('| ' + ' | '.join(str(c) for c in row) + ' |')
+    return '\n'.join(lines) + '\n'
+
+
+def _code(text: str) -> str:
+    return f'`{text}`'
+
+
+def _clean(text: str) -> str:
+    """Return a command as a reader types it: repository-relative paths, ``python``."""
+    text = text.replace(str(ROOT) + '/', '')
+    return re.sub(r'(^|[\s`])\.venv/bin/python(?=\s)', r'\1python', text)
+
+
+def _meta(res: dict) -> str:
+    m = res.get('machine', {})
+    mode = ' (--quick: indicative only)' if res.get('quick') else ''
+    load = res.get('load_average_end') or []
+    load_s = f', load average at the end {load[0]:.2f}' if load else ''
+    return (f'*Run {res.get("date", "?")} with {_code(res.get("command", "?"))}{mode}, '
+            f'{_f(res.get("elapsed_s"))} s; git {m.get("git", "?")}, {m.get("cpu", "?")}, '
+            f'{m.get("cores", "?")} cores, Python {m.get("python", "?")}{load_s}.*')
+
+
+def _missing(name: str) -> str:
+    return (f'*Not run yet: {_code(f"python -m bench {name}")} writes '
+            f'bench/results/{name}.json.*\n')
+
+
+def _ratio_text(measured: float | None, target: float, higher_is_better: bool = True) -> str:
+    if measured is None or measured != measured:
+        return 'not measured'
+    if higher_is_better:
+        if measured >= target:
+            return f'met ({_f(measured / target)}× the target)'
+        return f'missed: {_f(target / measured)}× short'
+    if measured <= target:
+        return 'met'
+    return f'missed: {_f(measured / target)}× over'
+
+
+# -- 1 --------------------------------------------------------------------------------------
+def _case(res: dict, model: str, gait: str) -> dict | None:
+    for c in (res or {}).get('cases', []):
+        if c['model'] == model and c['gait'] == gait:
+            return c
+    return None
+
+
+def offline_section(res: dict | None) -> str:
+    out = ['## 1. Offline speed (one core)\n']
+    if res is None:
+        return '\n'.join(out) + _missing('offline')
+    if res.get('error'):
+        return '\n'.join(out) + f'Suite failed:\n\n```\n{res["error"]}\n```\n'
+    out.append(_meta(res) + '\n')
+    out.append(
+        f'Every run simulates {_f(res["duration_s"])} s in a process pinned to core 0 '
+        f'({_code("taskset -c 0")}), median of {res["repeats"]} runs (min–max in brackets for '
+        'the loop). *End to end* is process start to exit, *loop* is '
+        "`RunRecord.meta['wall_s']` as `simulate --json` prints it (servo, gait, record "
+        'sampling and plant), *step* the time inside `Plant.step` alone (bench.worker, the '
+        "runner's loop line for line). RTF = simulated s / wall s. Peak memory is the "
+        "process's maximum resident set (`wait4`). quad3d runs standing on a constant "
+        'reference (the pose of test_spatial.py) through `bench.worker`, since `simulate` has '
+        'no such gait.\n')
+    rows = []
+    for c in res['cases']:
+        loop = c['loop_s']
+        rows.append([c['model'], c['gait'], _f(c['n_states']), _f(c['rtf_e2e']),
+                     f'{_f(c["rtf_loop"])} [{_f(c["duration_s"] / loop["max"])}–'
+                     f'{_f(c["duration_s"] / loop["min"])}]' if loop['n'] else '–',
+                     _f(c['rtf_step']), _f(_med(c, 'startup_warm_s')),
+                     _f(_med(c, 'max_rss_mb')),
+                     '; '.join(c['errors']) if c['errors'] else ''])
+    out.append(_table(['model', 'gait', 'states', 'RTF end to end', 'RTF loop', 'RTF step',
+                       'start-up, warm [s]', 'peak RSS [MB]', 'errors'], rows))
+    out.append('\nCommands (end to end; the step figure is the same with '
+               '`python -m bench.worker`):\n')
+    out.append('```')
+    for c in res['cases']:
+        if c['e2e']:
+            out.append(c['e2e'][0]['command'])
+    for c in res['cases'][:1]:
+        if c['worker']:
+            out.append(c['worker'][0]['command'])
+    out.append('```\n')
+    for f in res.get('failing', []):
+        out.append(f'**{f["model"]} {f["gait"]}** (walking): '
+                   + (f'fails as expected: `{f.get("error")}` after {_f(f["wall_s"])} s wall '
+                      f'(`{f["command"]}`). The 1e10 N/m front suspension with friction '
+                      'is not integrable at the 1 ms ros2 step; quad3d is benchmarked '
+                      'standing only.\n'
+                      if f.get('error') else
+                      f'ran ({_code(f["command"])}): RTF end to end '
+                      f'{_f(10.0 / f["wall_s"])}.\n'))
+    if res.get('cold'):
+        out.append('### Start-up, cold and warm\n')
+        out.append(
+            'Cold: `QUAD_BG_SIM_CACHE=` (no cache: equations derived and code generated in the '
+            'process); warm: the cache filled by an earlier run. Start-up = end to end − loop '
+            '(1 s runs). The phases come from `bench.worker`: *import* (numpy, scipy, sympy, '
+            'the packages), *set-up* (model, `derive`, code generation or cache load, '
+            'compilation, plant).\n')
+        rows = []
+        for c in res['cold']:
+            rows.append([c['model'], _f(_med(c, 'startup_cold_s')),
+                         _f(_med(c, 'startup_warm_s')), _f(_med(c, 'import_s')),
+                         _f(_med(c, 'setup_cold_s')), _f(_med(c, 'setup_warm_s'))])
+        out.append(_table(['model', 'start-up cold [s]', 'start-up warm [s]', 'import [s]',
+                           'set-up cold [s]', 'set-up warm [s]'], rows))
+        c0 = res['cold'][0]
+        if c0.get('e2e_cold'):
+            out.append(f'\ne.g. `{c0["e2e_cold"][0]["command"]}`\n')
+        growth = load_results('growth', bool(res.get('quick')))
+        derive = {m['model']: m.get('derive_s') for m in (growth or {}).get('models', [])}
+        if derive:
+            out.append(
+                'The warm set-up is still mostly `derive` (sympy), which the cache does not '
+                'cover: derive takes ' + ', '.join(
+                    f'{m} {_f(v)} s' for m, v in derive.items() if v is not None)
+                + ' (section 5). The cache holds the generated code only.\n')
+    out.append(profile_section(res))
+    return '\n'.join(out)
+
+
+def profile_section(res: dict) -> str:
+    out = ['### Where the time goes (profile)\n']
+    for p in res.get('profiles', []):
+        if p.get('error'):
+            out.append(f'{p["model"]} {p["gait"]}: profile failed: `{p["error"]}`\n')
+            continue
+        run = p['run']
+        parts = p['parts']
+        loop = p['loop_total_s']
+        prim = p.get('primitives', {})
+        out.append(f'**{p["model"]} {p["gait"]}** — `{p["command"]}` (cProfile of the loop '
+                   f'over {_f(run["duration_s"])} s; the profiler roughly doubles the times, '
+                   'the shares stand):\n')
+
+        def share(name: str) -> str:
+            v = parts.get(name, {}).get('cumulative_s')
+            return '–' if v is None or not loop else f'{100 * v / loop:.0f} %'
+
+        rows = [[name, share(key), _f(parts.get(key, {}).get('calls'))] for name, key in (
+            ('Plant.step', 'plant_step'), ('  integrator step (ros2)', 'solver_step'),
+            ('    generated rhs', 'rhs'),
+            ('    Jacobian (codegen.jac: values, dense scatter)', 'jac_scatter'),
+            ('      generated Jacobian values', 'jac_values'),
+            ('  contact update', 'contact_update'),
+            ('group powers (Derived.powers; from Plant.step and the record)', 'powers'),
+            ('generated bonds, every e and f (powers, traction, bond values)', 'bonds'),
+            ('record sampling (RunRecord.sample)', 'record_sample'),
+            ('servo currents', 'servo_currents'), ('gait reference', 'gait_reference'))]
+        out.append(_table(['part of the loop', 'share of loop time', 'calls'], rows))
+        if prim:
+            out.append(
+                f'\nPer call, unprofiled ({prim["n_states"]} states, {prim["n_bonds"]} bonds, '
+                f'{prim["jacobian_nonzeros"]} Jacobian non-zeros of '
+                f'{prim["n_states"] ** 2}): rhs {_f(prim["rhs_us"])} µs, Jacobian '
+                f'{_f(prim["jac_us"])} µs, all bonds {_f(prim["bonds_us"])} µs, group powers '
+                f'{_f(prim["powers_us"])} µs, LU factorisation {_f(prim["getrf_us"])} µs, '
+                f'LU solve {_f(prim["getrs_us"])} µs; a whole ros2 step '
+                f'{_f(prim["solver_step_us"])} µs, a whole `Plant.step` '
+                f'{_f(prim["plant_step_us"])} µs.\n')
+        top = p.get('top', [])[:8]
+        if top:
+            out.append(_table(['function (own time)', 'calls', 'own [s]', 'share'],
+                              [[f'`{e["function"]}`', e['calls'], _f(e['own_s']),
+                                f'{100 * e["own_share"]:.0f} %'] for e in top]))
+            out.append('')
+    return '\n'.join(out)
+
+
+# -- 2 --------------------------------------------------------------------------------------
+def accuracy_section(res: dict | None) -> str:
+    out = ['## 2. Accuracy against a reference\n']
+    if res is None:
+        return '\n'.join(out) + _missing('accuracy')
+    if res.get('error'):
+        return '\n'.join(out) + f'Suite failed:\n\n```\n{res["error"]}\n```\n'
+    out.append(_meta(res) + '\n')
+    out.append(
+        'The problem is the plant as the real-time loop steps it: currents held over each 2 ms '
+        'control period, contact updated after every physics step h. For each h the reference '
+        f'is the same derived equations under scipy `solve_ivp` (Radau, rtol = atol = '
+        f'{_f(res["reference_tol"])}), restarted at every physics step on the same grid '
+        "(quad_bg_sim's `radau` method), so contact instants and input holds are the same and "
+        'the difference is the integrator’s. Errors: the largest joint-angle difference over '
+        'the control instants, and the largest body (x, y) difference. `RunConfig` has no '
+        'solver options (Plant takes `solver_options`, the runner does not forward them): '
+        'these runs go through `bench.worker --rtol/--atol`.\n')
+    for c in res['cases']:
+        out.append(f'### {c["model"]} {c["gait"]}, {_f(c["duration_s"])} s\n')
+        walking = any(r.get('body_max_m') is not None for r in c['rows'])
+        header = ['method', 'h [ms]', 'max joint error [rad]',
+                  f'after {_f(res.get("transient_s", 0.1))} s [rad]']
+        if walking:
+            header += ['max body error [m]', 'first contact mismatch [s]',
+                       'joint error before it [rad]']
+        header += ['step time [s]']
+        rows = []
+        for r in c['rows']:
+            row = [r['method'], _f(r['step'] * 1e3), _f(r['theta_max_rad']),
+                   _f(r.get('theta_after_transient_rad'))]
+            if walking:
+                row += [_f(r.get('body_max_m')), _f(r.get('first_contact_mismatch_s')),
+                        _f(r.get('theta_before_mismatch_rad'))]
+            row += [_f(r.get('step_s'))]
+            rows.append(row)
+        out.append(_table(header, rows))
+        ref = next(iter(c['references'].values()), {})
+        out.append(f'\nReference, e.g. `{ref.get("command", "")}`; ours, e.g. '
+                   f'`{c["rows"][0].get("command", "")}`.\n')
+        if c['radau_sweep']:
+            out.append('Radau at looser tolerances (rtol = atol = tol), against the reference '
+                       'on the same grid:\n')
+            out.append(_table(['grid h [ms]', 'tol', 'max joint error [rad]', 'step time [s]'],
+                              [[_f(s['grid'] * 1e3), _f(s['tol']), _f(s['theta_max_rad']),
+                                _f(s.get('step_s'))] for s in c['radau_sweep']]))
+            out.append('')
+        eq = c.get('equal_accuracy', {})
+        if not eq:
+            out.append(f'**Equal accuracy:** none of our methods and steps meets '
+                       f'{_f(res["target_rad"])} rad over this run.\n')
+            continue
+        rows = []
+        for label, name in (('ours', 'ours'), ('radau_same_grid', 'Radau, same grid'),
+                            ('radau_2ms_grid', 'Radau, 2 ms grid')):
+            e = eq.get(label)
+            if e:
+                rows.append([f'{name}: {e.get("method")}', _f(e['step'] * 1e3), _f(e.get('tol')),
+                             _f(e['median_step_s']), _f(e.get('ratio_vs_ours')),
+                             f'`{e["command"]}`'])
+        out.append(f'**Equal accuracy** (max joint error ≤ {_f(res["target_rad"])} rad; '
+                   f'median of {res["repeats"]}):\n')
+        out.append(_table(['method', 'h [ms]', 'tol', 'step time [s]',
+                           'Radau time / ours', 'command'], rows))
+        out.append('')
+    for s in res.get('sensitivity', []):
+        change = ', '.join(f'{k} = {_f(v)}' for k, v in s['overrides'].items())
+        out.append(f'### {s["model"]} {s["gait"]} with {change}, {_f(s["duration_s"])} s\n')
+        out.append(_table(['method', 'h [ms]', 'max joint error [rad]', 'max body error [m]',
+                           'command'],
+                          [[r['method'], _f(r['step'] * 1e3), _f(r['theta_max_rad']),
+                            _f(r.get('body_max_m')), f'`{r.get("command", "")}`']
+                           for r in s['rows']]))
+    return '\n'.join(out)
+
+
+# -- 3 --------------------------------------------------------------------------------------
+def bgt_section(res: dict | None) -> str:
+    out = ['## 3. Against BondGraphTools\n']
+    if res is None:
+        return '\n'.join(out) + _missing('bgt')
+    if res.get('error'):
+        return '\n'.join(out) + f'Suite failed:\n\n```\n{res["error"]}\n```\n'
+    out.append(_meta(res) + '\n')
+    out.append(
+        'BondGraphTools 0.4.6 in its own venv (bench/.venv-bgt/.venv, created by the suite: '
+        'scikits.odes 2.7.0 built against Debian’s libsundials-dev 6.4, sympy 1.12). Both '
+        'tools get the leg of MODEL.md §3-4 (bench/bgt_leg.py builds it there element for '
+        f'element) with constant currents i1 = {_f(res["currents_A"][0])} A, i2 = '
+        f'{_f(res["currents_A"][1])} A from rest, {_f(res["duration_s"])} s, in a pinned '
+        'process from start to exit. Ours: model, derive, code (cache or, cold, generated), '
+        '10 000 ros2 steps of 1 ms, sampled every 2 ms. BondGraphTools: build, derive '
+        '(`constitutive_relations`), `simulate` (SUNDIALS IDA, its default tolerances), '
+        'sampled every 10 ms. BondGraphTools’ gyrator is e₁ = −r f₀, e₀ = r f₁, so it is '
+        'given the modulus −μ to turn the links the same way as ours.\n')
+    setup = res.get('setup', [])
+    failed = [s for s in setup if not s['ok']]
+    if failed:
+        out.append('Set-up failed:\n')
+        for s in failed:
+            out.append(f'- {s["step"]} (`{s["command"]}`):\n\n```\n{s["error"]}\n```\n')
+    for label, e in res.get('couplings', {}).items():
+        b1, b2 = e['b']
+        out.append(f'### {label} coupling damping: {_f(b1)} / {_f(b2)} N m s/rad\n')
+        rows = [
+            ['ours, warm cache', _f(_med(e, 'ours_warm_wall_s')),
+             _f(_med(e, 'ours_import_s')), _f(_med(e, 'ours_setup_s')), '',
+             _f(_med(e, 'ours_loop_s'))],
+            ['ours, cold', _f(_med(e, 'ours_cold_wall_s')),
+             _f(_med(e, 'ours_cold_import_s')), _f(_med(e, 'ours_cold_setup_s')), '',
+             _f(_med(e, 'ours_cold_loop_s'))],
+            ['BondGraphTools', _f(_med(e, 'bgt_wall_s')), _f(_med(e, 'bgt_import_s')),
+             _f(_med(e, 'bgt_build_s')), _f(_med(e, 'bgt_derive_s')),
+             _f(_med(e, 'bgt_simulate_s'))],
+        ]
+        out.append(_table(['tool', 'end to end [s]', 'import [s]', 'build (ours: + derive, '
+                           'code) [s]', 'derive [s]', 'simulate 10 s [s]'], rows))
+        if e.get('bgt_errors'):
+            out.append('\nBondGraphTools failed: ' + '; '.join(f'`{x}`' for x in e['bgt_errors'])
+                       + '\n')
+        if e.get('ratio_warm'):
+            out.append(f'\nBondGraphTools / ours, end to end: **{_f(e["ratio_warm"])}×** warm, '
+                       f'{_f(e["ratio_cold"])}× cold (target {_f(res["target_ratio"])}×: '
+                       f'{_ratio_text(e["ratio_warm"], res["target_ratio"])}).')
+        ag = e.get('agreement')
+        if ag:
+            out.append(
+                f' Agreement at BondGraphTools’ samples: link velocities within '
+                f'{_f(ag["omega1_max_abs_diff"])} and {_f(ag["omega2_max_abs_diff"])} rad/s '
+                f'(of {_f(ag["omega1_scale"])} and {_f(ag["omega2_scale"])}), knee deflection '
+                f'within {_f(ag["knee_q_max_abs_diff"])} rad (of {_f(ag["knee_q_scale"])}); '
+                f'BondGraphTools reduces the leg to {_f(e.get("bgt_n_states"))} states (ours '
+                'has 7: the two angles are integrated flow-sensor states).')
+        cmds = [(e['ours_warm'] or [{}])[0].get('command'), (e['ours_cold'] or [{}])[0]
+                .get('command'), (e['bgt'] or [{}])[0].get('command')]
+        out.append('\n\n```\n' + '\n'.join(c for c in cmds if c) + '\n```\n')
+    return '\n'.join(out)
+
+
+# -- 4 --------------------------------------------------------------------------------------
+def realtime_section(res: dict | None) -> str:
+    out = ['## 4. Real-time quality of the node graph\n']
+    if res is None:
+        return '\n'.join(out) + _missing('realtime')
+    if res.get('error'):
+        return '\n'.join(out) + f'Not measured: {res["error"]}\n'
+    out.append(_meta(res) + '\n')
+    if res.get('missing'):
+        out.append(f'Not installed: {", ".join(res["missing"])} (those configurations are '
+                   'left out).\n')
+    out.append(
+        f'{res["model"]} {res["gait"]}: `sim`, `gait` (and `record`, all topics) as separate '
+        'processes on a private DDS domain (80-89, localhost), not pinned; a probe node '
+        "subscribed to `joint_states` (bench/node_rates.py's probe) times the arrivals. One "
+        'run per configuration (its window is the sample). RTF is the simulator’s '
+        '`sim_node.achieved_rtf` over its whole run; period error is |arrival interval − '
+        'nominal period| at the probe; command-to-state is command received → first state '
+        'published that applied it; round trip is state published → its command received '
+        '(both from the simulator’s report); CPU is % of one core over the window; recorder '
+        'drops are what the recorder reports lost, and the state messages the bag lacks '
+        'against the ticks the simulator published. The hog is a busy loop pinned to core 1. '
+        '*sync* is rmw_fastrtps’ default (the publishing thread sends); *async* sets '
+        '`RMW_FASTRTPS_PUBLICATION_MODE=ASYNCHRONOUS` for every node (Fast DDS sends from its '
+        'own thread).\n')
+    rows = []
+    for r in res.get('runs', []):
+        if r.get('error'):
+            rows.append([_f(r['rate_hz']), _f(r['recorder']), _f(r['hog']),
+                         r.get('publication_mode') or 'sync',
+                         f'error: {r["error"][:120]}'] + [''] * 9)
+            continue
+        pe, cs, rt = r['period_error_ms'], r['command_to_state_ms'] or {}, \
+            r['round_trip_ms'] or {}
+        cpu = r.get('cpu_percent', {})
+        drops = ''
+        if r['recorder']:
+            missing = r.get('recorder_missing_by_topic') or {}
+            drops = f'{r.get("recorder_lost")} lost, {max(missing.values(), default=0)} missing'
+        rows.append([
+            _f(r['rate_hz']), _f(r['recorder']), _f(r['hog']),
+            'async' if r.get('publication_mode') == 'ASYNCHRONOUS' else 'sync',
+            _f(r['achieved_rtf'], 4),
+            f'{100 * r["rtf_deviation"]:.2f} %' if r.get('rtf_deviation') is not None else '–',
+            f'{_f(pe.get("p50"))} / {_f(pe.get("p99"))} / {_f(pe.get("max"))}',
+            f'{_f(cs.get("p50"))} / {_f(cs.get("p99"))} / {_f(cs.get("max"))}',
+            f'{_f(rt.get("p50"))} / {_f(rt.get("p99"))} / {_f(rt.get("max"))}',
+            ' / '.join(f'{k} {v:g}' for k, v in cpu.items()),
+            _f(r.get('overruns')), _f(r.get('late_commands')), drops,
+            _f((r.get('load_average_start') or [None])[0], 2)])
+    out.append(_table(['rate [Hz]', 'recorder', 'hog', 'DDS publication', 'RTF', '|RTF − 1|',
+                       'period error p50/p99/max [ms]', 'command→state p50/p99/max [ms]',
+                       'round trip p50/p99/max [ms]', 'CPU [% of a core]', 'overruns',
+                       'late commands', 'recorder drops', 'load average at start'], rows))
+    if res.get('runs'):
+        r0 = res['runs'][-1]
+        out.append('\nCommands of one run (the bench adds a private domain and a probe):\n')
+        out.append('```\n' + '\n'.join(r0.get('commands', {}).values()) + '\n```\n')
+    prof = load_results('sim_profile')
+    if prof and prof.get('tick_shares'):
+        run = prof.get('run') or {}
+        out.append(
+            f'**Profile of the simulator’s tick** ({_code(prof["command"])}, {prof["date"]}: '
+            'py-spy with native frames on `sim` during a 500 Hz run with the recorder, RTF '
+            f'{_f(run.get("achieved_rtf"), 3)} under the profiler; shares of the physics '
+            f'thread’s {prof["tick_samples"]} tick samples, inclusive):\n')
+        out.append(_table(['under', 'share of the tick'],
+                          [[k, _pct(v)] for k, v in prof['tick_shares'].items()]))
+        threads = prof.get('thread_samples', {})
+        if threads:
+            out.append('Busy samples per thread (of 2400: 12 s at 200 Hz): ' + ', '.join(
+                f'{k} {v}' for k, v in threads.items()) + '.\n')
+    return '\n'.join(out)
+
+
+# -- 5 --------------------------------------------------------------------------------------
+def growth_section(res: dict | None) -> str:
+    out = ['## 5. Growth with model size\n']
+    if res is None:
+        return '\n'.join(out) + _missing('growth')
+    if res.get('error'):
+        return '\n'.join(out) + f'Suite failed:\n\n```\n{res["error"]}\n```\n'
+    out.append(_meta(res) + '\n')
+    out.append(
+        'Each size in its own pinned process, code cache disabled: *derive* (causality and '
+        'state equations), *generate* (rate, Jacobian, bond and energy programs and their '
+        'compilation), *step* (one ros2 step at 1 ms: Jacobian, LU, two rates; median of 5 '
+        'batches of 200), *bonds* (every bond’s e and f: what `Plant` adds per step for the '
+        'energy figures). Cost per simulated second = 1000 × (step + bonds). The chain is N '
+        'actuated links (`add_actuated_link`, the leg’s parameters) with a torsional spring '
+        'between neighbours.\n')
+    rows = []
+    for m in res.get('models', []) + res.get('chain', []):
+        name = m.get('model') or f'chain {m["links"]}'
+        if m.get('error'):
+            rows.append([name, f'error: {m["error"]}'] + [''] * 7)
+            continue
+        per_s = 1000 * (m['step_s'] + m['bonds_s'])
+        rows.append([name, m['n_states'], m['n_bonds'], m['jacobian_nonzeros'],
+                     _f(m['derive_s']), _f(m['generate_s']), _f(m['step_s'] * 1e6),
+                     _f(m['bonds_s'] * 1e6), _f(per_s)])
+    out.append(_table(['model', 'states', 'bonds', 'Jacobian non-zeros', 'derive [s]',
+                       'generate [s]', 'step [µs]', 'bonds [µs]',
+                       'cost per simulated s [s]'], rows))
+    ex, ex8 = res.get('exponents', {}), res.get('exponents_from_8_links', {})
+    out.append(
+        '\nFitted exponents, time ∝ (states)^k over the chain (all sizes / from 8 links on): '
+        + ', '.join(f'{k[:-2]} {_f(ex.get(k), 2)} / {_f(ex8.get(k), 2)}'
+                    for k in ('derive_s', 'generate_s', 'step_s', 'bonds_s')) + '.\n')
+    chain = res.get('chain', [])
+    if chain:
+        out.append(f'e.g. `{chain[-1]["command"]}`, `{res["models"][0]["command"]}`\n')
+    return '\n'.join(out)
+
+
+# -- summary --------------------------------------------------------------------------------
+def summary_section(results: dict[str, dict | None]) -> str:
+    rows = []
+    off, acc, bgt, rt = (results.get(k) for k in ('offline', 'accuracy', 'bgt', 'realtime'))
+    for model, gait, target in (('quad', 'trot', 200.0), ('quad3d', 'stand', 50.0)):
+        c = _case(off, model, gait)
+        loop = c['rtf_loop'] if c else None
+        step = c['rtf_step'] if c else None
+        rows.append([f'{model} {gait} RTF ≥ {target:g} (one core)',
+                     f'loop {_f(loop)}, step only {_f(step)}',
+                     _ratio_text(loop, target)])
+    if bgt and bgt.get('couplings', {}).get('thesis', {}).get('ratio_warm'):
+        r = bgt['couplings']['thesis']['ratio_warm']
+        rows.append(['≥ 20× faster end to end than BondGraphTools (leg, thesis couplings)',
+                     f'{_f(r)}×', _ratio_text(r, 20.0)])
+    else:
+        rows.append(['≥ 20× faster end to end than BondGraphTools', 'not measured', ''])
+    for c in (acc or {}).get('cases', []):
+        eq = c.get('equal_accuracy', {})
+        same = (eq.get('radau_same_grid') or {}).get('ratio_vs_ours')
+        coarse = (eq.get('radau_2ms_grid') or {}).get('ratio_vs_ours')
+        ours = eq.get('ours')
+        rows.append([f'≥ 5× faster than Radau at equal accuracy ({c["model"]})',
+                     (f'{_f(same)}× on the same grid, {_f(coarse)}× against Radau on the 2 ms '
+                      f'grid (ours: {ours["method"]} at {_f(ours["step"] * 1e3)} ms)'
+                      if ours else 'none of our steps met 1e-4 rad'),
+                     _ratio_text(same, 5.0) if same else 'not met'])
+    for r in (rt or {}).get('runs', []):
+        if r.get('error') or r['rate_hz'] != 500.0:
+            continue
+        label = 'recorder' if r['recorder'] else 'no recorder'
+        if r['hog']:
+            label += ', CPU hog'
+        if r.get('publication_mode'):
+            label += f', {r["publication_mode"].lower()} publication'
+        dev = r.get('rtf_deviation')
+        p99 = (r.get('period_error_ms') or {}).get('p99')
+        c99 = (r.get('command_to_state_ms') or {}).get('p99')
+        rows.append([f'500 Hz ({label}): real time within 0.5 %', _f(dev and 100 * dev) + ' %',
+                     _ratio_text(dev, 0.005, higher_is_better=False)])
+        rows.append([f'500 Hz ({label}): p99 period error < 1 ms', f'{_f(p99)} ms',
+                     _ratio_text(p99, 1.0, higher_is_better=False)])
+        rows.append([f'500 Hz ({label}): p99 command→state < 3 ms', f'{_f(c99)} ms',
+                     _ratio_text(c99, 3.0, higher_is_better=False)])
+        if r['recorder']:
+            lost = r.get('recorder_lost') or 0
+            miss = max((r.get('recorder_missing_by_topic') or {}).values(), default=0)
+            rows.append([f'500 Hz ({label}): zero recorder drops',
+                         f'{lost} lost, {miss} missing',
+                         'met' if lost + miss == 0 else 'missed'])
+    return '## Targets\n\n' + _table(['target', 'measured', 'verdict'], rows) + '\n'
+
+
+SECTIONS: tuple[tuple[str, Callable[[dict | None], str]], ...] = (
+    ('offline', offline_section), ('accuracy', accuracy_section), ('bgt', bgt_section),
+    ('realtime', realtime_section), ('growth', growth_section))
+
+
+def render(quick: bool = False) -> str:
+    """Return the whole report (of the quick results with ``quick``)."""
+    results = {name: load_results(name, quick) for name, _ in SECTIONS}
+    head = [
+        '# Benchmarks',
+        '',
+        '`make bench` (= `python -m bench`, about 30 min) measures everything below and '
+        'rewrites this file from the raw results it keeps in bench/results/*.json; '
+        '`python -m bench offline accuracy` runs a subset (the other sections keep their last '
+        'results), `--quick` is a smoke run (about 3 min, figures only indicative) whose '
+        'results and report go to bench/results/quick/ instead, `--report` only re-renders. '
+        'It is not part of `make test`. The machine is shared '
+        '(2 cores, other work running): figures are medians over repeats, single-core runs '
+        'are pinned with `taskset -c 0`, and comparisons are ratios of medians from the same '
+        'session. Every figure’s command is given next to it (paths relative to the '
+        'repository, run with .venv active and ros_ws/install/setup.bash sourced).',
+        '',
+        summary_section(results),
+    ]
+    body = [fn(results[name]) for name, fn in SECTIONS]
+    return _clean('\n'.join(head + body + [proposals_section(results)]))
+
+
+def write_report(quick: bool = False) -> str:
+    """Write docs/benchmarks.md (quick: bench/results/quick/benchmarks.md); return its path."""
+    path = results_dir(True) / 'benchmarks.md' if quick else DOC
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(render(quick).rstrip() + '\n')
+    return str(path)
+
+
+def _share(profile: dict, part: str) -> float | None:
+    v = profile.get('parts', {}).get(part, {}).get('cumulative_s')
+    total = profile.get('loop_total_s')
+    return v / total if v is not None and total else None
+
+
+def _pct(value: float | None) -> str:
+    return '–' if value is None else f'{100 * value:.0f} %'
+
+
+def _sensitivity_text(acc: dict) -> str:
+    for s in acc.get('sensitivity', []):
+        errs = ', '.join(f'{_f(r["theta_max_rad"])} rad at {_f(r["step"] * 1e3)} ms'
+                         for r in s['rows'])
+        change = ', '.join(f'{k} = {_f(v)}' for k, v in s['overrides'].items())
+        e = [r['theta_max_rad'] for r in s['rows']]
+        orders = ', '.join(f'{math.log2(a / b):.1f}' for a, b in zip(e, e[1:]) if a and b)
+        return (f'Measured: with {change} (relaxation ten times slower) ros2’s errors are '
+                f'{errs} (observed orders {orders}; section 2). ')
+    return ''
+
+
+def _async_comparison(runs: list[dict]) -> str:
+    def pick(mode: str | None) -> dict | None:
+        return next((r for r in runs if r['rate_hz'] == 500.0 and r['recorder']
+                     and not r['hog'] and r.get('publication_mode') == mode), None)
+
+    sync, asyn = pick(None), pick('ASYNCHRONOUS')
+    if not sync or not asyn:
+        return ''
+
+    def fig(r: dict) -> str:
+        return (f'RTF {_f(r["achieved_rtf"], 4)}, tick p50 '
+                f'{_f((r.get("tick_ms") or {}).get("p50"))} ms, period error p99 '
+                f'{_f(r["period_error_ms"].get("p99"))} ms, command→state p99 '
+                f'{_f((r.get("command_to_state_ms") or {}).get("p99"))} ms, simulator CPU '
+                f'{_f((r.get("cpu_percent") or {}).get("sim"))} %')
+    helped = ((asyn.get('rtf_deviation') or 1) < (sync.get('rtf_deviation') or 1)
+              and not asyn.get('recorder_lost'))
+    verdict = ('it helped' if helped else 'it did not help here (and the recorder lost '
+               f'{asyn.get("recorder_lost")} messages): keep the default until it is measured '
+               'on a quiet machine')
+    return (' Measured (b) at 500 Hz with the recorder: synchronous ' + fig(sync)
+            + '; asynchronous ' + fig(asyn) + f' (one run each, same session): {verdict}.')
+
+
+def proposals_section(results: dict[str, dict | None]) -> str:
+    """Hot spots and what to do about them, with the measured figures they rest on."""
+    off = results.get('offline') or {}
+    growth = results.get('growth') or {}
+    bgt = (results.get('bgt') or {}).get('couplings', {}).get('thesis', {})
+    rt = results.get('realtime') or {}
+    prof = {(p['model'], p['gait']): p for p in off.get('profiles', []) if not p.get('error')}
+    quad = prof.get(('quad', 'trot'), {})
+    q3 = prof.get(('quad3d', 'stand'), {})
+    prim = quad.get('primitives', {})
+    prim3 = q3.get('primitives', {})
+    out = ['## Hot spots and proposals\n']
+    if prim:
+        control = (_share(quad, 'servo_currents') or 0) + (_share(quad, 'gait_reference') or 0)
+        per_ms = 1e3 / (_case(off, 'quad', 'trot') or {}).get('rtf_loop', float('nan'))
+        out.append(
+            '**1. The physics loop is interpreted Python (offline RTF, the first two targets).** '
+            f'For the planar quad one millisecond of simulation costs about {_f(per_ms)} µs of '
+            f'loop: two ros2 steps of {_f(prim["solver_step_us"])} µs, each with the '
+            f'generated rhs twice ({_f(prim["rhs_us"])} µs), the Jacobian once '
+            f'({_f(prim["jac_us"])} µs, of which the scatter into a dense array is part), a '
+            f'LAPACK LU ({_f(prim["getrf_us"])} µs) and two solves '
+            f'({_f(prim["getrs_us"])} µs), and about 20 small numpy calls; the group powers of '
+            f'the energy bookkeeping ({_pct(_share(quad, "powers"))} of the loop, from '
+            'Plant.step and the record); the record sampling '
+            f'({_pct(_share(quad, "record_sample"))}); servo and gait '
+            f'({_pct(control)}). RTF 200 means 5 µs per simulated millisecond for everything: '
+            'not reachable by tuning the Python (one call of a generated function with 34 '
+            'float locals costs more than a microsecond). *Proposal:* generate C from the '
+            'same CSE programs (sympy’s C printer; compile with the system `cc` into a shared '
+            'object cached next to the Python code, loaded with ctypes, no new dependency) '
+            'for one whole control period: the n Rosenbrock steps with a sparse LU whose '
+            'pattern and pivoting order are fixed at generation (the quad Jacobian has '
+            f'{prim["jacobian_nonzeros"]} non-zeros of {prim["n_states"] ** 2}; quad3d '
+            f'{prim3.get("jacobian_nonzeros", "–")} of {prim3.get("n_states", 0) ** 2} at '
+            'the standing state), the group powers and the contact hysteresis. Estimated: '
+            'well under 5 µs per 1 ms step for the quad (a few hundred flops), one Python '
+            'call per 2 ms. Keep the Python stepper as the reference implementation and test '
+            'the C one against it to rounding, on the closed forms already in '
+            'test_integrate.py.\n')
+    if prim:
+        out.append(
+            '**2. Energy bookkeeping evaluates every bond.** `Derived.powers` runs the whole '
+            f'bond program ({prim["n_bonds"]} bonds, {_f(prim["bonds_us"])} µs for the quad; '
+            f'{prim3.get("n_bonds", "–")} bonds, {_f(prim3.get("bonds_us"))} µs for quad3d) '
+            'to form about twenty group powers, after every step and again after each '
+            f'`set_currents` (and the record calls it for the residual): '
+            f'{_pct(_share(quad, "powers"))} of the quad loop, {_pct(_share(q3, "powers"))} of '
+            'quad3d’s. *Proposal:* generate a '
+            '`group_powers(t, y, u, P)` program (CSE over just the products the power matrix '
+            'uses, most of them sharing the rate program’s subexpressions), and compute the '
+            'record’s residual, traction and stored energy from one bond evaluation per '
+            f'sample instead of three (record sampling is {_pct(_share(quad, "record_sample"))} '
+            'of the quad loop). Both are independent of item 1 and give about 1.5× on the '
+            'Python loop.\n')
+    cold = {c['model']: c for c in off.get('cold', [])}
+    derive = {m['model']: m.get('derive_s') for m in growth.get('models', [])}
+    if cold:
+        q = cold.get('quad') or next(iter(cold.values()))
+        out.append(
+            '**3. Start-up re-derives the equations every time.** The cache holds generated '
+            'code only, so a warm start still imports sympy and runs `derive` '
+            f'({_f(derive.get("quad"))} s for the quad, {_f(derive.get("quad3d"))} s for '
+            f'quad3d): warm start-up {_f(_med(q, "startup_warm_s"))} s, of which import '
+            f'{_f(_med(q, "import_s"))} s, for a {_f(_med(q, "setup_warm_s"))} s set-up. Cold, '
+            f'quad3d’s generation adds {_f(_med(cold.get("quad3d", {}), "setup_cold_s"))} s '
+            '(its Jacobian program, sympy CSE of the 3D kinematics). *Proposal:* store with '
+            'the generated code what `Plant` needs of the `StateEquations` (state, input and '
+            'parameter names, initial values, the power matrix), keyed by the structure key '
+            '(it can be computed from the graph before deriving), and import sympy lazily: a '
+            'warm start-up becomes the numpy/scipy import plus reading one JSON file, about '
+            '0.3 s.\n')
+    if bgt.get('ratio_warm'):
+        out.append(
+            f'**4. Against BondGraphTools ({_f(bgt["ratio_warm"])}×, target 20×).** For 10 s of '
+            f'the leg ours spends {_f(_med(bgt, "ours_import_s"))} s importing, '
+            f'{_f(_med(bgt, "ours_setup_s"))} s setting up (derive) and '
+            f'{_f(_med(bgt, "ours_loop_s"))} s simulating; BondGraphTools '
+            f'{_f(_med(bgt, "bgt_import_s"))} s, {_f(_med(bgt, "bgt_derive_s"))} s and '
+            f'{_f(_med(bgt, "bgt_simulate_s"))} s. End to end ours is dominated by start-up, so '
+            'proposal 3 (no sympy, no derive when warm) is the first step (to about 5×), and '
+            'proposal 1 (compiled stepping, and then no scipy import either) the second; 20× '
+            'needs the whole process under about 0.2 s, which only both together reach. Both '
+            'tools integrate the thesis’ 1e8 / 1e7 couplings without trouble and agree; '
+            'neither gets slower with them (the soft 1e3 / 1e2 run costs the same): ours is '
+            'L-stable at a fixed step, IDA is variable-order BDF.\n')
+    acc = results.get('accuracy') or {}
+    for c in acc.get('cases', []):
+        if c['model'] != 'quad':
+            continue
+        rows = {(x['method'], x['step']): x for x in c['rows']}
+        steps = sorted({x['step'] for x in c['rows']}, reverse=True)
+
+        def orders(method: str) -> str:
+            errs = [rows[(method, h)]['theta_max_rad'] for h in steps if (method, h) in rows]
+            return ', '.join(f'{math.log2(a / b):.1f}' for a, b in zip(errs, errs[1:])
+                             if a and b)
+
+        tau = (c.get('time_scales') or {}).get('friction_relaxation_s')
+        eq = c.get('equal_accuracy') or {}
+        ours, same, coarse = (eq.get(k) or {}
+                              for k in ('ours', 'radau_same_grid', 'radau_2ms_grid'))
+        out.append(
+            '**5. The quad needs 0.25 ms steps for 1e-4 rad, and then Radau is close.** '
+            'Halving h from 2 ms down, the observed orders of the joint error are '
+            f'{orders("ros2")} (ros2) and {orders("rodas3")} (rodas3): the methods reach '
+            'their orders 2 and 3 only below about 0.5 ms (the leg has them from 2 ms on). '
+            + (f'The time scale that sets this is the stance feet’s regularised friction: '
+               f'the body’s sliding relaxes with v_reg / (μ_f g) = {_f(tau * 1e3)} ms '
+               f'(v_reg = {_f(c["time_scales"].get("v_reg"))} m/s, '
+               'config/planar_contact.yaml), and a step must be well below it. ' if tau else '')
+            + 'The largest error is made in the first ~10 ms (the servo’s first currents on a '
+            'plant at rest, which sets the feet sliding). At equal accuracy our cheapest is '
+            f'{ours.get("method", "–")} at {_f((ours.get("step") or 0) * 1e3)} ms; Radau on '
+            f'that grid costs {_f(same.get("ratio_vs_ours"))}× as much, but Radau restarted '
+            f'once per 2 ms control period costs {_f(coarse.get("ratio_vs_ours"))}× ours, its '
+            'adaptive sub-steps resolving the fast sliding only where it happens. '
+            + _sensitivity_text(acc) +
+            '*Proposals:* (a) if the contact model allows, raise v_reg (sticking then creeps '
+            'at up to v_reg under full load, a modelling decision for MODEL.md §8); '
+            '(b) or keep v_reg and run rodas3 at 0.25 ms (the cost measured above, fixed and '
+            'predictable, unlike Radau’s); (c) start the plant from a consistent state '
+            '(momenta from the '
+            'gait’s initial rates, the first currents ramped) to remove the start-up '
+            'transient. Re-measure with `python -m bench accuracy`.\n')
+    runs = [r for r in rt.get('runs', []) if not r.get('error')]
+    if runs:
+        worst = max(runs, key=lambda r: r.get('rtf_deviation') or 0)
+        ticks = [(r['rate_hz'], (r.get('tick_ms') or {}).get('p50')) for r in runs
+                 if not r['recorder'] and not r['hog']]
+        cpu = [(r['rate_hz'], (r.get('cpu_percent') or {}).get('sim')) for r in runs
+               if not r['recorder'] and not r['hog']]
+        shares = (load_results('sim_profile') or {}).get('tick_shares') or {}
+        pub = shares.get('publish (SimNode._publish)')
+        dds = shares.get('Fast DDS write (DataWriterImpl::write_w_timestamp)')
+        phys = shares.get('physics (Plant.step)')
+        profile = (f' In the tick, publishing takes {_pct(pub)} (of which Fast DDS’s '
+                   f'synchronous write through the shared-memory transport, waking each '
+                   f'subscriber, {_pct(dds)}) and the physics {_pct(phys)} (py-spy, section 4).'
+                   if pub is not None else '')
+        out.append(
+            '**6. Real time.** The simulator’s tick (step, publish six state topics) costs '
+            + ', '.join(f'{_f(t)} ms at {_f(h)} Hz' for h, t in ticks if t is not None)
+            + ' (median) and the node takes '
+            + ', '.join(f'{_f(c)} % of a core at {_f(h)} Hz' for h, c in cpu if c is not None)
+            + f'.{profile} When a tick is more than 50 ms late the simulator re-anchors its '
+            'deadlines (by design: no burst of states), and each re-anchoring is simulated time '
+            'lost: that is where the RTF deficit comes from (worst here: '
+            f'{_f(worst.get("overruns"))} re-anchorings, RTF '
+            f'{_f(worst.get("achieved_rtf"), 4)} at {_f(worst["rate_hz"])} Hz, recorder '
+            f'{"on" if worst["recorder"] else "off"}, hog {"on" if worst["hog"] else "off"}). '
+            'Ticks are that late when the physics thread does not get a core: on this 2-core '
+            'machine the simulator, the gait node and the recorder (each a Python process with '
+            'executor threads of its own, sharing its GIL with the physics thread) compete '
+            'with each other and with whatever else runs. *Proposals:* (a) publish less per '
+            'tick: `energy`, `motor_power` and `foot_contacts` are monitoring data, 50 Hz is '
+            'plenty, which removes half the DDS writes; (b) letting Fast DDS send from its own '
+            'thread (`RMW_FASTRTPS_PUBLICATION_MODE=ASYNCHRONOUS` in the nodes’ environment) '
+            'leaves the physics thread only the queueing; (c) compiled stepping '
+            '(proposal 1) for the remaining third; (d) run the '
+            'physics thread at a real-time priority (`SCHED_FIFO` through '
+            '`os.sched_setscheduler`, where permitted) and pin the simulator to one core, the '
+            'other nodes to the other, so no other process delays a tick past the 50 ms '
+            're-anchoring bound.'
+            + _async_comparison(runs) + '\n')
+    ex8 = growth.get('exponents_from_8_links', {})
+    if ex8:
+        chain = growth.get('chain', [])
+        big = chain[-1] if chain else {}
+        out.append(
+            '**7. Growth.** From 8 links on, derive grows with exponent '
+            f'{_f(ex8.get("derive_s"), 2)}, generation {_f(ex8.get("generate_s"), 2)}, the '
+            f'step {_f(ex8.get("step_s"), 2)} and the bond evaluation '
+            f'{_f(ex8.get("bonds_s"), 2)} in the number of states. The step is linear while '
+            'the generated programs dominate and turns towards the dense LU’s cube at the '
+            f'largest size ({big.get("n_states", "–")} states: '
+            f'{_f((big.get("step_s") or 0) * 1e6)} µs per step, '
+            f'{big.get("jacobian_nonzeros", "–")} Jacobian non-zeros). The sparse LU of '
+            'proposal 1 keeps it linear (the chain’s Jacobian is banded). quad3d’s '
+            'generation time is the 3D kinematics’ expression size, not its state count.\n')
+    out.append(
+        '**Solver options hook.** `RunConfig` does not pass `solver_options` to `Plant` (which '
+        'accepts them): the accuracy runs use bench.worker, which replicates the runner’s '
+        'loop. A `RunConfig.solver_options: dict` forwarded to `Plant` (and `simulate --rtol '
+        '--atol` for the reference methods) would let the runner do it.\n')
+    return '\n'.join(out)
+
+
+__all__ = ['render', 'write_report']
