@@ -49,6 +49,8 @@ class RunConfig:
     mirrored: bool = False
     gait_file: str | None = None
     servo_file: str | None = None
+    # Integrator options (``rtol``/``atol`` of the reference methods, ``autonomous``, ...).
+    solver_options: dict[str, object] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         for name in ('duration', 'physics_step', 'control_period'):
@@ -106,7 +108,8 @@ def run(config: RunConfig, progress: Callable[[float], None] | None = None) -> R
     gait = resolve_gait(model, config.gait, config.gait_file, config.mirrored)
     controller = make_controller(model, gait, config.servo_file)
     start = controller.gait.reference(0.0, model.joints)[0]
-    plant = Plant(model, step=config.physics_step, method=config.method, initial_angles=start)
+    plant = Plant(model, step=config.physics_step, method=config.method, initial_angles=start,
+                  solver_options=config.solver_options)
     n_sub = int(round(config.control_period / config.physics_step))
     n_control = int(round(config.duration / config.control_period))
     record = RunRecord.empty(model, gait.name if model.walking else None, n_control + 1,
