@@ -63,6 +63,13 @@ def wall_rate(messages):
     return (len(times) - 1) / (times[-1] - times[0])
 
 
+# Wall-clock assertions (rates, latencies, tracking with commands a period late): a scheduler
+# stall of the shared 2-core machine can spoil one run, so such a test gets two more tries. The
+# simulator's own stall figures are measured in bench/ (docs/benchmarks.md).
+REAL_TIME = pytest.mark.flaky(reruns=2, reruns_delay=2)
+
+
+@REAL_TIME
 def test_topics_types_rates_and_odometry(tmp_path):
     domain = 70
     model = build_model('quad')
@@ -116,15 +123,25 @@ def test_topics_types_rates_and_odometry(tmp_path):
         integrated = np.sum(0.5 * (vel[1:] + vel[:-1]) * dt)
         assert integrated == pytest.approx(pos[-1] - pos[0], abs=1e-3 + 0.01 * abs(x[-1] - x[0]))
 
-    # Labelled arrays.
+    # Labelled arrays; their last, empty dimension names the state they belong to: a state
+    # time on the publish grid.
+    period_ns = int(round(1e9 / 500))
+
+    def on_grid(stamp_text):
+        return stamp_text is not None and cv.parse_stamp_label(stamp_text) % period_ns == 0
+
     contacts = got['foot_contacts'][-1][1]
-    assert [d.label for d in contacts.layout.dim] == cv.contact_labels(model.legs)
+    labels, _, stamp_text = cv.read_labelled(contacts)
+    assert list(labels) == cv.contact_labels(model.legs)
+    assert on_grid(stamp_text)
     assert set(contacts.data[0::5]) <= {0.0, 1.0}
     power = got['motor_power'][-1][1]
-    assert [d.label for d in power.layout.dim] == list(model.joints)
+    labels, _, stamp_text = cv.read_labelled(power)
+    assert list(labels) == list(model.joints) and on_grid(stamp_text)
     energy = got['energy'][-1][1]
-    labels = [d.label for d in energy.layout.dim]
-    assert labels[-2:] == ['stored_change', 'power_balance_residual']
+    labels, _, stamp_text = cv.read_labelled(energy)
+    assert on_grid(stamp_text)
+    assert labels[-2:] == ('stored_change', 'power_balance_residual')
     assert {f'drive_{j}' for j in model.joints} <= set(labels)
     assert energy.data[-1] < 1e-6
 
@@ -137,6 +154,7 @@ def test_topics_types_rates_and_odometry(tmp_path):
     assert '<robot name="quad">' in description
 
 
+@REAL_TIME
 def test_1khz_with_the_leg(tmp_path):
     domain = 71
     probe = Probe(domain, {'joint_states': JointState})
@@ -165,6 +183,7 @@ def test_1khz_with_the_leg(tmp_path):
     assert report['ticks'] == 4000 and report['commands_accepted'] >= 0.9 * 4000
 
 
+@REAL_TIME
 def test_killing_the_gait_node_zeroes_the_currents_and_a_restart_resumes(tmp_path):
     domain = 72
     probe = Probe(domain, {'joint_states': JointState, 'motor_power': Float64MultiArray,
