@@ -51,6 +51,18 @@ PROFILE = 'ros2'
 DEFAULT_CHUNK_SIZE = 768 * 1024
 
 
+def _check_chunk_options(compression: str, chunk_size: int,
+                         chunk_interval_s: float | None) -> None:
+    """Check the chunking options shared by the file and bag writers (one-line BagError)."""
+    if compression not in fmt.COMPRESSIONS:
+        raise BagError(f"unknown compression '{compression}' "
+                       f"(choose from {', '.join(fmt.COMPRESSIONS)})")
+    if chunk_size <= 0:
+        raise BagError(f'chunk size must be positive, got {chunk_size}')
+    if chunk_interval_s is not None and chunk_interval_s <= 0:
+        raise BagError(f'chunk interval must be positive, got {chunk_interval_s}')
+
+
 @dataclasses.dataclass
 class _OpenChunk:
     pieces: list = dataclasses.field(default_factory=list)
@@ -88,13 +100,7 @@ class McapFileWriter:
                  fsync: bool = True, clock: Callable[[], float] = time.monotonic,
                  profile: str = PROFILE, library: str = LIBRARY,
                  chunk_crc: bool = True) -> None:
-        if compression not in fmt.COMPRESSIONS:
-            raise BagError(f"unknown compression '{compression}' "
-                           f"(choose from {', '.join(fmt.COMPRESSIONS)})")
-        if chunk_size <= 0:
-            raise BagError(f'chunk size must be positive, got {chunk_size}')
-        if chunk_interval_s is not None and chunk_interval_s <= 0:
-            raise BagError(f'chunk interval must be positive, got {chunk_interval_s}')
+        _check_chunk_options(compression, chunk_size, chunk_interval_s)
         self._stream = stream
         self._compression = compression
         self._chunk_size = chunk_size
@@ -429,13 +435,7 @@ class BagWriter:
         self._options = {'compression': compression, 'chunk_size': chunk_size,
                          'chunk_interval_s': chunk_interval_s, 'fsync': fsync, 'clock': clock}
         # Check the options before anything is created on disk.
-        if compression not in fmt.COMPRESSIONS:
-            raise BagError(f"unknown compression '{compression}' "
-                           f"(choose from {', '.join(fmt.COMPRESSIONS)})")
-        if chunk_size <= 0:
-            raise BagError(f'chunk size must be positive, got {chunk_size}')
-        if chunk_interval_s is not None and chunk_interval_s <= 0:
-            raise BagError(f'chunk interval must be positive, got {chunk_interval_s}')
+        _check_chunk_options(compression, chunk_size, chunk_interval_s)
         self._max_size = max_file_size
         self._max_duration = max_file_duration_ns
         self._custom = dict(custom_data or {})
