@@ -25,7 +25,7 @@ import tempfile
 
 import numpy as np
 
-from bench.common import BENCH, display, log, median, pinned, run_process, spread
+from bench.common import BENCH, display, log, median, pinned, run_json, run_process, spread
 
 # The venv is bench/.venv-bgt/.venv: a directory named .venv is in .flake8's exclude list, so
 # the lint test (which checks bench/) never walks into BondGraphTools' site-packages.
@@ -92,13 +92,7 @@ def _bgt_run(b: tuple[float, float], duration: float) -> dict:
     cmd = pinned([str(_python()), str(SCRIPT), '--duration', f'{duration:g}',
                   '--i1', f'{CURRENTS[0]:g}', '--i2', f'{CURRENTS[1]:g}',
                   '--b1', f'{b[0]:g}', '--b2', f'{b[1]:g}'])
-    proc = run_process(cmd)
-    out = {'command': display(cmd), 'wall_s': proc.wall_s, 'max_rss_mb': proc.max_rss_mb}
-    if proc.returncode != 0:
-        out['error'] = proc.error_line()
-        return out
-    out.update(proc.json())
-    return out
+    return run_json(cmd)
 
 
 def _ours_run(b: tuple[float, float], duration: float, cold: bool, save: str | None) -> dict:

@@ -110,6 +110,21 @@ def run_process(cmd: Sequence[str], env: Mapping[str, str] | None = None,
                       proc.returncode, stdout, stderr)
 
 
+def run_json(cmd: Sequence[str], timeout: float = 900.0) -> dict:
+    """
+    Run a child that prints one JSON object; return it with the command, wall time and memory.
+
+    A failed child gives ``error`` (its last stderr line) instead of its result.
+    """
+    proc = run_process(cmd, timeout=timeout)
+    out = {'command': display(cmd), 'wall_s': proc.wall_s, 'max_rss_mb': proc.max_rss_mb}
+    if proc.returncode != 0:
+        out['error'] = proc.error_line()
+        return out
+    out.update(proc.json())
+    return out
+
+
 def median(values: Iterable[float]) -> float:
     """Return the median of the finite values (NaN if there are none)."""
     vals = [float(v) for v in values if v is not None and v == v]

@@ -24,7 +24,7 @@ import os
 import sys
 import time
 
-from bench.common import display, log, pinned, run_process
+from bench.common import log, pinned, run_json
 
 CHAIN = (1, 2, 4, 8, 16, 32, 64)
 QUICK_CHAIN = (1, 2, 4, 8, 16)
@@ -121,13 +121,7 @@ def fit_exponent(xs: list[float], ys: list[float]) -> float | None:
 
 def _child(kind: str, value: str) -> dict:
     cmd = pinned([sys.executable, '-m', 'bench.growth', kind, value])
-    proc = run_process(cmd, timeout=1500)
-    out = {'command': display(cmd), 'wall_s': proc.wall_s, 'max_rss_mb': proc.max_rss_mb}
-    if proc.returncode != 0:
-        out['error'] = proc.error_line()
-        return out
-    out.update(proc.json())
-    return out
+    return run_json(cmd, timeout=1500)
 
 
 def run(quick: bool = False, repeats: int | None = None) -> dict:
