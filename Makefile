@@ -15,8 +15,13 @@ ENV := source $(VENV)/bin/activate && source ros_ws/install/setup.bash &&
 
 build: $(INSTALL_STAMP)
 
-# Debian packages the project uses when present: graphviz renders the bond-graph drawings.
+# Debian packages the project uses when present: gcc compiles the models' C kernels (without
+# it the simulator runs the same equations as Python, about 4x slower); graphviz renders the
+# bond-graph drawings.
 apt:
+	@command -v cc >/dev/null 2>&1 || { command -v apt-get >/dev/null 2>&1 && [ "$$(id -u)" = 0 ] \
+	  && (apt-get update -qq && apt-get install -y -qq gcc libc6-dev >/dev/null) \
+	  || echo 'note: no C compiler (cc); the simulator runs its Python kernels'; }
 	@command -v dot >/dev/null 2>&1 || { command -v apt-get >/dev/null 2>&1 && [ "$$(id -u)" = 0 ] \
 	  && (apt-get update -qq && apt-get install -y -qq graphviz >/dev/null) \
 	  || echo 'note: graphviz (dot) not installed; DOT files are written but not rendered'; }
@@ -49,7 +54,7 @@ test: build apt
 	$(ENV) python -m pytest -q tests ros_ws/src; rc=$$?; \
 	  if [ $$rc -eq 5 ]; then echo 'no tests were collected: failing'; exit 1; fi; exit $$rc
 
-bench: build
+bench: build apt
 	$(ENV) python -m bench
 
 # Re-pin every transitive dependency from a fresh environment built from requirements.txt.

@@ -421,13 +421,10 @@ class Observer:
 
     def observe(self, plant) -> Observation:
         """Observe the plant's current state."""
-        derived = plant.derived
-        values = derived.bonds(plant.t, plant.y, plant.u, plant.P)
-        n = self._n_bonds
-        efforts, flows = values[:n], values[n:]
+        efforts, flows = plant.bond_values()
         with np.errstate(over='ignore', invalid='ignore'):
             # A diverging state shows as non-finite values (Observation.is_finite), not warnings.
-            powers = derived.power_matrix @ (efforts * flows)
+            powers = plant.derived.power_matrix @ (efforts * flows)
         traction = np.zeros((4, len(self.legs)))
         if self.walking:
             b = self._traction_bonds

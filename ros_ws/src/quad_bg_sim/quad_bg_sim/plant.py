@@ -8,6 +8,10 @@ inputs of that step), grouped as the run metrics need them: the electrical energ
 drive delivers (its source bond's e·f), the mechanical work of the motors (τ·ω at the gyrators)
 and the energy each class of dissipative element takes (``role`` of the R elements).
 
+The Rosenbrock methods step on the model's C kernel (:mod:`.bondgraph.native`) where it could be
+built, and the energy bookkeeping and bond values come from it too; otherwise, and for the
+reference methods, the generated Python programs run. Both give the same numbers to rounding.
+
 Nothing here imports rclpy: the offline runner and the simulator node both step this class.
 """
 
@@ -18,9 +22,11 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from .bondgraph.codegen import compile_equations
-from .bondgraph.equations import derive, StateEquations
-from .bondgraph.integrate import DEFAULT_METHOD, make_solver, METHODS, ReferenceSolver
+from .bondgraph.codegen import compile_graph, CompiledEquations
+from .bondgraph.equations import equation_layout, EquationLayout
+from .bondgraph.integrate import (DEFAULT_METHOD, make_solver, METHODS, ReferenceSolver,
+                                  RosenbrockSolver)
+from .bondgraph.native import NativeRosenbrock
 from .contact import LegContact
 from .models import build_model, Model
 
@@ -38,19 +44,17 @@ class Derived:
     A model structure's equations and generated code (shared by plants of one model id).
 
     ``power_matrix`` (groups × bonds) maps the bonds' e·f products to the group powers.
+    ``code`` holds the generated Python programs and, where it was built, their C kernel.
     """
 
-    equations: StateEquations
-    rhs: object
-    jac: object
-    bonds: object
-    energy: object
+    equations: EquationLayout
+    code: CompiledEquations
     power_matrix: np.ndarray
     power_names: tuple[str, ...]
 
     def powers(self, t: float, y: np.ndarray, u: np.ndarray, P: np.ndarray) -> np.ndarray:
-        """Group powers [W] at a state, in the order of ``power_names``."""
-        v = self.bonds(t, y, u, P)
+        """Group powers [W] at a state, in the order of ``power_names`` (Python programs)."""
+        v = self.code.bonds(t, y, u, P)
         n = self.power_matrix.shape[1]
         return self.power_matrix @ (v[:n] * v[n:])
 
@@ -97,10 +101,8 @@ def _negated(pair: tuple[int, float]) -> tuple[int, float]:
 def derived_for(model_id: str, structure: tuple[str, ...]) -> Derived:
     """Derive and generate code once per model structure (parameters stay symbolic)."""
     model = build_model(model_id)
-    eqs = derive(model.graph)
-    code = compile_equations(eqs)
     names, matrix = _power_groups(model)
-    return Derived(eqs, code.rhs, code.jac, code.bonds, code.energy, matrix, names)
+    return Derived(equation_layout(model.graph), compile_graph(model.graph), matrix, names)
 
 
 def _structure(model: Model) -> tuple[str, ...]:
@@ -115,17 +117,34 @@ class Plant:
     :param step: physics step [s].
     :param method: integrator (a key of :data:`~quad_bg_sim.bondgraph.integrate.METHODS`).
     :param initial_angles: joint angles at t = 0 [rad], shape (n_joints,); default 0.
+    :param solver_options: keyword options of the method (see
+        :func:`~quad_bg_sim.bondgraph.integrate.make_solver`).
+    :param native: step and observe on the C kernel where there is one (False: always the
+        Python programs, the reference implementation).
     """
 
     def __init__(self, model: Model, step: float = 1e-3, method: str = DEFAULT_METHOD,
                  initial_angles: Sequence[float] | None = None,
-                 solver_options: Mapping[str, object] | None = None) -> None:
+                 solver_options: Mapping[str, object] | None = None,
+                 native: bool = True) -> None:
         self.model = model
         self.derived = derived_for(model.name, _structure(model))
         eqs = self.derived.equations
         self.equations = eqs
         self.P = np.array([model.graph.parameters[p] for p in eqs.parameters])
         self.u = np.zeros(len(eqs.inputs))
+        code, u, P = self.derived.code, self.u, self.P
+        # Functions of (t, y) with this plant's inputs and parameters.
+        self.native = code.native.bind(u, P) if native and code.native is not None else None
+        if self.native is not None:
+            self.native.set_power_weights(self.derived.power_matrix)
+            self._bonds, self._group_powers = self.native.bonds, self.native.group_powers
+            self._energy = self.native.energy
+        else:
+            powers = self.derived.powers
+            self._bonds = lambda t, y: code.bonds(t, y, u, P)
+            self._group_powers = lambda t, y: powers(t, y, u, P)
+            self._energy = lambda t, y: code.energy(t, y, u, P)[0]
         idx_in = {name: i for i, name in enumerate(eqs.inputs)}
         idx_st = {name: i for i, name in enumerate(eqs.states)}
         self._current_idx = np.array([idx_in[p.current] for p in model.parts])
@@ -162,6 +181,11 @@ class Plant:
             leg: tuple(model.graph.bonds_of(f'{leg}_traction_{axis}')[0].index
                        for axis in model.traction_axes) for leg in self.contacts}
         self.power_names = self.derived.power_names
+        names = self.power_names
+        sources = ('drive_', 'source_')
+        self._source_groups = [i for i, k in enumerate(names) if k.startswith(sources)]
+        self._dissipated_groups = [i for i, k in enumerate(names) if k.startswith('dissipated_')]
+        self._storage_group = names.index('storage')
         self.method = method
         self._solver_options = dict(solver_options or {})
         self._step = float(step)
@@ -189,16 +213,23 @@ class Plant:
         for leg, contact in self.contacts.items():
             contact.reset(y[self._upper_idx[leg]], stance=True)
             self.u[self._stance_idx[leg]] = 1.0
-        rhs, jac, P = self.derived.rhs, self.derived.jac, self.P
-        u = self.u
+        code, P, u = self.derived.code, self.P, self.u
         options = dict(self._solver_options)
         if self.method not in REFERENCE_METHODS:
             # Inputs are held over each step and no model element reads t: F is autonomous.
             options.setdefault('autonomous', True)
-        self.solver = make_solver(self.method, lambda t, yy: rhs(t, yy, u, P),
-                                  lambda t, yy: jac(t, yy, u, P), 0.0, y, self._step, **options)
+        cls = METHODS.get(self.method)
+        if self.native is not None and isinstance(cls, type) \
+                and issubclass(cls, RosenbrockSolver) and options == {'autonomous': True}:
+            self.solver = NativeRosenbrock(self.native, cls.tableau, self.method, 0.0, y,
+                                           self._step)
+        else:
+            rhs, jac = code.rhs, code.jac
+            self.solver = make_solver(self.method, lambda t, yy: rhs(t, yy, u, P),
+                                      lambda t, yy: jac(t, yy, u, P), 0.0, y, self._step,
+                                      **options)
         self.energies = np.zeros(len(self.power_names))
-        self._powers = self.derived.powers(0.0, y, u, P)
+        self._powers = self._group_powers(0.0, y)
         self._powers_fresh = True
         self.initial_energy = self.stored_energy()
         self.contact_switches = 0
@@ -222,15 +253,15 @@ class Plant:
 
     def step(self, n: int = 1) -> None:
         """Advance ``n`` physics steps, updating contact and energies after each."""
-        solver, powers, u, P = self.solver, self.derived.powers, self.u, self.P
+        solver, powers, u = self.solver, self._group_powers, self.u
         h = self._step
         for _ in range(n):
             try:
                 with np.errstate(over='raise', invalid='raise', divide='raise'):
                     if not self._powers_fresh:
-                        self._powers = powers(solver.t, solver.y, u, P)
+                        self._powers = powers(solver.t, solver.y)
                     solver.step()
-                    new = powers(solver.t, solver.y, u, P)
+                    new = powers(solver.t, solver.y)
             except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
                 raise SimulationError(
                     f'{self.model.name}: integration failed at t = {solver.t:.4f} s with a'
@@ -257,7 +288,7 @@ class Plant:
 
     def bond_values(self) -> tuple[np.ndarray, np.ndarray]:
         """Every bond's effort and flow at the current state and inputs."""
-        v = self.derived.bonds(self.solver.t, self.solver.y, self.u, self.P)
+        v = self._bonds(self.solver.t, self.solver.y)
         return v[:self._n_bonds], v[self._n_bonds:]
 
     def motor_torques(self) -> np.ndarray:
@@ -267,7 +298,7 @@ class Plant:
 
     def powers(self) -> dict[str, float]:
         """Return the grouped powers [W] at the current state (drive_<joint>, mechanical, ...)."""
-        values = self.derived.powers(self.solver.t, self.solver.y, self.u, self.P)
+        values = self._group_powers(self.solver.t, self.solver.y)
         return dict(zip(self.power_names, values.tolist()))
 
     def energy_totals(self) -> dict[str, float]:
@@ -276,7 +307,7 @@ class Plant:
 
     def stored_energy(self) -> float:
         """Kinetic and spring energy [J] at the current state."""
-        return float(self.derived.energy(self.solver.t, self.solver.y, self.u, self.P)[0])
+        return float(self._energy(self.solver.t, self.solver.y))
 
     def stance(self) -> dict[str, bool]:
         """Each leg's contact state."""
@@ -332,8 +363,9 @@ class Plant:
         element's own port power; zero up to rounding when the junction structure conserves
         power.
         """
-        p = self.powers()
-        source = sum(v for k, v in p.items() if k.startswith(('drive_', 'source_')))
-        dissipated = sum(v for k, v in p.items() if k.startswith('dissipated_'))
-        scale = max(abs(source), abs(p['storage']), abs(dissipated), 1e-12)
-        return abs(source - p['storage'] - dissipated) / scale
+        p = self._group_powers(self.solver.t, self.solver.y).tolist()
+        source = sum(p[i] for i in self._source_groups)
+        dissipated = sum(p[i] for i in self._dissipated_groups)
+        storage = p[self._storage_group]
+        scale = max(abs(source), abs(storage), abs(dissipated), 1e-12)
+        return abs(source - storage - dissipated) / scale

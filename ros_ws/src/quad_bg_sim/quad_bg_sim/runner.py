@@ -21,7 +21,9 @@ from .models import build_model, Model
 from .plant import Plant
 from .record import RunRecord
 
-DEFAULT_GAIT = {'leg': 'swing', 'biped_single': 'walk', 'biped': 'walk', 'quad': 'trot'}
+# quad3d: the thesis ran its 3D model with the pace only (MODEL.md §9).
+DEFAULT_GAIT = {'leg': 'swing', 'biped_single': 'walk', 'biped': 'walk', 'quad': 'trot',
+                'quad3d': 'pace'}
 
 
 @dataclass
@@ -36,6 +38,8 @@ class RunConfig:
     :param control_period: servo period [s], a whole number of physics steps.
     :param overrides: parameter values replacing table values.
     :param mirrored: run the gait with left and right legs exchanged.
+    :param native: step on the model's C kernel where there is one (False: the Python
+        programs; the results agree to rounding).
     """
 
     model: str = 'leg'
@@ -51,6 +55,7 @@ class RunConfig:
     servo_file: str | None = None
     # Integrator options (``rtol``/``atol`` of the reference methods, ``autonomous``, ...).
     solver_options: dict[str, object] = field(default_factory=dict)
+    native: bool = True
 
     def __post_init__(self) -> None:
         for name in ('duration', 'physics_step', 'control_period'):
@@ -109,7 +114,7 @@ def run(config: RunConfig, progress: Callable[[float], None] | None = None) -> R
     controller = make_controller(model, gait, config.servo_file)
     start = controller.gait.reference(0.0, model.joints)[0]
     plant = Plant(model, step=config.physics_step, method=config.method, initial_angles=start,
-                  solver_options=config.solver_options)
+                  solver_options=config.solver_options, native=config.native)
     n_sub = int(round(config.control_period / config.physics_step))
     n_control = int(round(config.duration / config.control_period))
     record = RunRecord.empty(model, gait.name if model.walking else None, n_control + 1,

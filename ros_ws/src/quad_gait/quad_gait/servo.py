@@ -186,17 +186,22 @@ class JointServo:
         :raises ValueError: an input of the wrong shape or not finite.
         """
         n = self.n_joints
-        arrays = []
-        for name, value in (('theta', theta), ('omega', omega), ('ref_theta', ref_theta),
-                            ('ref_rate', ref_rate), ('ref_accel', ref_accel)):
-            a = np.asarray(value, dtype=float)
-            if a.shape != (n,):
-                raise ValueError(f'JointServo.currents: {name} must have shape ({n},), '
-                                 f'got {a.shape}')
-            if not np.all(np.isfinite(a)):
-                raise ValueError(f'JointServo.currents: {name} is not finite: {a.tolist()}')
-            arrays.append(a)
-        theta, omega, ref_theta, ref_rate, ref_accel = arrays
+        arrays = (theta, omega, ref_theta, ref_rate, ref_accel)
+        try:
+            stacked = np.array(arrays, dtype=float)
+        except ValueError:
+            stacked = None     # ragged: the loop below names the input
+        # One check of all five on the 1 kHz path; the loop only runs to name a bad input.
+        if stacked is None or stacked.shape != (5, n) or not np.isfinite(stacked).all():
+            for name, value in zip(('theta', 'omega', 'ref_theta', 'ref_rate', 'ref_accel'),
+                                   arrays):
+                a = np.asarray(value, dtype=float)
+                if a.shape != (n,):
+                    raise ValueError(f'JointServo.currents: {name} must have shape ({n},), '
+                                     f'got {a.shape}')
+                if not np.all(np.isfinite(a)):
+                    raise ValueError(f'JointServo.currents: {name} is not finite: {a.tolist()}')
+        theta, omega, ref_theta, ref_rate, ref_accel = stacked
         tau = self.kp * (ref_theta - theta) + self.kd * (ref_rate - omega)
         if self.gains.feedforward:
             tau += self.inertia * ref_accel - self._spring_matrix @ theta

@@ -28,10 +28,12 @@ import numpy as np
 import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
-from .equations import StateEquations, T
+from .equations import derive, equation_layout, StateEquations, T
+from .graph import BondGraph
+from .native import load_kernel, NativeKernel
 
 # Bump when the generated code changes, so old cache entries are not used.
-CODE_VERSION = 3
+CODE_VERSION = 4
 
 
 class _Printer(PythonCodePrinter):
@@ -40,6 +42,10 @@ class _Printer(PythonCodePrinter):
 
     def _print_DiracDelta(self, expr):  # noqa: N802
         # Only ever met as the derivative of a switch (heaviside): zero almost everywhere.
+        return '0.0'
+
+    def _print_Derivative_sign(self, args, orders):  # noqa: N802
+        # d sign(x)/dx = 2 δ(x): zero almost everywhere, as for heaviside above.
         return '0.0'
 
     def _print_sign(self, expr):  # noqa: N802
@@ -87,7 +93,7 @@ def generate_source(eqs: StateEquations, fname: str, exprs: Sequence[sp.Expr],
 
     :param result: ``'list'`` (a list of floats) or ``'array'`` (a numpy float array).
     """
-    lines, reduced = sp.cse(list(exprs), symbols=sp.numbered_symbols('_c'),
+    lines, reduced = sp.cse(list(exprs), symbols=sp.numbered_symbols('_c', real=True),
                             optimizations='basic')
     return _program(eqs, fname, lines, reduced, result)
 
@@ -96,7 +102,7 @@ def _rhs_and_jacobian(eqs: StateEquations) -> tuple[str, str, list[int]]:
     """Rate program by CSE and its forward-mode derivative; the Jacobian's flat indices."""
     n = len(eqs.states)
     sym = eqs.symbols
-    lines, reduced = sp.cse(list(eqs.rates), symbols=sp.numbered_symbols('_c'),
+    lines, reduced = sp.cse(list(eqs.rates), symbols=sp.numbered_symbols('_c', real=True),
                             optimizations='basic')
     rhs = _program(eqs, 'rhs', lines, reduced, 'array')
     grad: dict[sp.Symbol, dict[int, sp.Expr]] = {
@@ -123,7 +129,7 @@ def _rhs_and_jacobian(eqs: StateEquations) -> tuple[str, str, list[int]]:
             if v.is_Number or v.is_Symbol:
                 named[j] = v
             else:
-                d_tmp = sp.Symbol(f'_d{tmp}_{j}')
+                d_tmp = sp.Symbol(f'_d{tmp}_{j}', real=True)
                 jac_lines.append((d_tmp, v))
                 named[j] = d_tmp
         grad[tmp] = named
@@ -174,9 +180,9 @@ def cache_dir() -> Path | None:
     return Path(value) if value else Path.home() / '.cache' / 'quad_bg_sim'
 
 
-def structure_key(eqs: StateEquations) -> str:
+def structure_key(graph: BondGraph) -> str:
     """Hash of everything the generated code depends on (not the parameter values)."""
-    g = eqs.graph
+    g = graph
     doc = {
         'version': CODE_VERSION,
         'elements': [(e.kind, e.name, sorted((k, str(v)) for k, v in e.params.items()))
@@ -197,7 +203,9 @@ class CompiledEquations:
 
     ``rhs(t, y, u, P)`` → ndarray (n,), the state rates; ``jac(t, y, u, P)`` → ndarray (n, n);
     ``bonds(t, y, u, P)`` → ndarray (2 m,): the efforts then the flows of the m bonds;
-    ``energy(t, y, u, P)`` → [stored energy].
+    ``energy(t, y, u, P)`` → [stored energy]. ``native`` is the same programs compiled to C
+    (:mod:`.native`), or None where they could not be built; the callables above are the
+    Python programs either way.
     """
 
     rhs: Callable
@@ -207,6 +215,7 @@ class CompiledEquations:
     sources: dict[str, str]
     n_states: int
     n_bonds: int
+    native: NativeKernel | None = None
 
 
 def _generate(eqs: StateEquations) -> dict:
@@ -215,15 +224,19 @@ def _generate(eqs: StateEquations) -> dict:
             'energy': generate_source(eqs, 'energy', [eqs.energy])}
 
 
-def _load_or_generate(eqs: StateEquations) -> dict:
+def _stem(graph: BondGraph) -> str:
+    return f'{graph.name}-{structure_key(graph)}'
+
+
+def _load_or_generate(graph: BondGraph, equations: Callable[[], StateEquations]) -> dict:
     folder = cache_dir()
-    path = folder / f'{eqs.graph.name}-{structure_key(eqs)}.json' if folder else None
+    path = folder / f'{_stem(graph)}.json' if folder else None
     if path is not None and path.exists():
         try:
             return json.loads(path.read_text())
         except (OSError, ValueError):
             pass  # a damaged entry is regenerated below
-    code = _generate(eqs)
+    code = _generate(equations())
     if path is not None:
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
@@ -235,10 +248,32 @@ def _load_or_generate(eqs: StateEquations) -> dict:
     return code
 
 
-def compile_equations(eqs: StateEquations) -> CompiledEquations:
-    """Generate (or load from the cache) and compile the model's functions."""
-    code = _load_or_generate(eqs)
-    n = len(eqs.states)
+def compile_equations(eqs: StateEquations, native: bool = True) -> CompiledEquations:
+    """
+    Generate (or load from the cache) and compile the model's functions.
+
+    :param native: also build (or load) the C kernel of the same programs.
+    """
+    return _compile(eqs.graph, lambda: eqs, len(eqs.states), native)
+
+
+def compile_graph(graph: BondGraph, native: bool = True) -> CompiledEquations:
+    """
+    :func:`compile_equations` of ``derive(graph)``, deriving only when the cache has no entry.
+
+    A cache entry is keyed by the graph's structure, so the equations it was generated from are
+    the ones :func:`~.equations.derive` would give now; a warm start skips the derivation
+    (about a second for the quadruped). The vector order is :func:`~.equations.equation_layout`.
+
+    :raises BondGraphError: when deriving, for any problem of the graph.
+    """
+    layout = equation_layout(graph)
+    return _compile(graph, lambda: derive(graph), len(layout.states), native)
+
+
+def _compile(graph: BondGraph, equations: Callable[[], StateEquations], n: int,
+             native: bool) -> CompiledEquations:
+    code = _load_or_generate(graph, equations)
     jac_values = compile_source(code['jac'], '_jac_values')
     flat = np.array(code['flat'], dtype=np.intp)
 
@@ -252,4 +287,6 @@ def compile_equations(eqs: StateEquations) -> CompiledEquations:
         bonds=compile_source(code['bonds'], 'bonds'),
         energy=compile_source(code['energy'], 'energy'),
         sources={k: code[k] for k in ('rhs', 'jac', 'bonds', 'energy')},
-        n_states=n, n_bonds=len(eqs.graph.bonds))
+        n_states=n, n_bonds=len(graph.bonds),
+        native=load_kernel(code, n, len(graph.bonds), cache_dir(), _stem(graph))
+        if native else None)

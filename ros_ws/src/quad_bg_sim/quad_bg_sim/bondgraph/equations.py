@@ -114,6 +114,34 @@ class _Parser:
         return expr
 
 
+@dataclass(frozen=True)
+class EquationLayout:
+    """
+    The vector layout of a graph's equations, known without deriving them.
+
+    ``states`` (with ``state_kinds`` and ``initial`` values), ``inputs`` and ``parameters`` in
+    the order of :class:`StateEquations` and of the generated code's ``y``, ``u`` and ``P``.
+    """
+
+    graph: BondGraph
+    states: list[str]
+    state_kinds: list[str]
+    initial: list[float]
+    inputs: list[str]
+    parameters: list[str]
+
+
+def equation_layout(graph: BondGraph) -> EquationLayout:
+    """
+    Return the layout :func:`derive` gives ``graph``'s equations (no causality, no sympy).
+
+    :raises BondGraphError: a state name defined twice.
+    """
+    states, kinds, initial = _state_names(graph)
+    return EquationLayout(graph, states, kinds, initial, list(graph.inputs),
+                          list(graph.parameters))
+
+
 def _state_names(graph: BondGraph) -> tuple[list[str], list[str], list[float]]:
     names, kinds, initial = [], [], []
     for el in graph.elements.values():

@@ -1,0 +1,237 @@
+"""The C kernels: the same numbers as the generated Python programs, and the same steps."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from quad_bg_sim.bondgraph import BondGraph, native
+from quad_bg_sim.bondgraph.codegen import compile_equations
+from quad_bg_sim.bondgraph.equations import derive
+from quad_bg_sim.bondgraph.integrate import (LINEAR_IMPLICIT_EULER, METHODS, RODAS3, ROS2,
+                                             RosenbrockSolver)
+from quad_bg_sim.models import build_model
+from quad_bg_sim.plant import Plant, SimulationError
+
+TABLEAUX = [LINEAR_IMPLICIT_EULER, ROS2, RODAS3]
+ROSENBROCK = [name for name, cls in METHODS.items() if issubclass(cls, RosenbrockSolver)]
+
+
+def compiled(graph):
+    eqs = derive(graph)
+    code = compile_equations(eqs)
+    assert code.native is not None, 'no C kernel: is a C compiler installed?'
+    P = np.array([graph.parameters[p] for p in eqs.parameters])
+    return eqs, code, P
+
+
+def random_point(eqs, seed):
+    rng = np.random.default_rng(seed)
+    y = np.array(eqs.initial, dtype=float) + rng.normal(0.0, 0.2, len(eqs.states))
+    u = rng.normal(0.0, 5.0, len(eqs.inputs))
+    return y, u
+
+
+@pytest.mark.parametrize('model', ['leg', 'biped_single', 'quad', 'quad3d'])
+def test_c_programs_equal_the_python_programs(model):
+    m = build_model(model)
+    eqs, code, P = compiled(m.graph)
+    for seed in range(3):
+        y, u = random_point(eqs, seed)
+        if m.walking:
+            u[[eqs.inputs.index(f'stance_{leg}') for leg in m.legs]] = seed % 2
+        for name in ('rhs', 'jac', 'bonds', 'energy'):
+            python = np.asarray(getattr(code, name)(0.0, y, u, P))
+            c = np.asarray(getattr(code.native, name)(0.0, y, u, P))
+            assert c.shape == python.shape
+            # Same operations in the same order; only libm's last bit may differ.
+            np.testing.assert_allclose(c, python, rtol=1e-12, atol=1e-12 * np.abs(python).max(),
+                                       err_msg=f'{model} {name}')
+
+
+def switching_contact():
+    """Build a mass on a one-sided spring, a contact damper and sign-law friction."""
+    g = BondGraph('switching')
+    for name, value in (('m', 2.0), ('K', 1e4), ('b', 30.0), ('mu', 4.0)):
+        g.parameter(name, value)
+    g.add('I', 'mass', inertia='m', initial=1.0)
+    g.add('1', 'v')
+    g.add('C', 'ground', effort_law='K*min(q, 0)', energy='K/2*min(q, 0)**2')
+    g.add('R', 'damper', effort_law='b*f*heaviside(-q_ground)')
+    g.add('R', 'friction', effort_law='mu*sign(f)*max(0, -K*q_ground) + abs(f)*0.1')
+    for head in ('mass', 'ground', 'damper', 'friction'):
+        g.connect('v', head)
+    return g
+
+
+def test_switching_laws_take_both_branches():
+    eqs, code, P = compiled(switching_contact())
+    u = np.zeros(0)
+    for q in (-0.01, 0.0, 0.01):
+        for p in (-1.0, 0.0, 1.0):
+            y = np.array([p, q]) if eqs.states[0].startswith('p_') else np.array([q, p])
+            for name in ('rhs', 'jac', 'bonds', 'energy'):
+                np.testing.assert_array_equal(
+                    np.asarray(getattr(code.native, name)(0.0, y, u, P)),
+                    np.asarray(getattr(code, name)(0.0, y, u, P)), err_msg=f'{name} {q} {p}')
+
+
+@pytest.mark.parametrize('method', ROSENBROCK)
+def test_native_steps_equal_the_python_steps(method):
+    m = build_model('leg')
+    eqs, code, P = compiled(m.graph)
+    y0, u = random_point(eqs, 7)
+    y0 = np.array(eqs.initial, dtype=float)
+    u = np.full(len(eqs.inputs), 40.0)
+    python = METHODS[method](lambda t, y: code.rhs(t, y, u, P),
+                             lambda t, y: code.jac(t, y, u, P), 0.0, y0, 1e-3, autonomous=True)
+    c = native.NativeRosenbrock(code.native.bind(u, P), METHODS[method].tableau, method, 0.0,
+                                y0, 1e-3)
+    for _ in range(300):
+        python.step()
+        c.step()
+    assert c.t == python.t
+    np.testing.assert_allclose(c.y, python.y, rtol=1e-10, atol=1e-12 * np.abs(python.y).max())
+    assert (c.nfev, c.njev, c.nlu) == (python.nfev, python.njev, python.nlu)
+
+
+def test_a_step_replaces_y_and_non_finite_states_fail_the_solver():
+    m = build_model('leg')
+    eqs, code, P = compiled(m.graph)
+    u = np.zeros(len(eqs.inputs))
+    y0 = np.array(eqs.initial, dtype=float)
+    solver = native.NativeRosenbrock(code.native.bind(u, P), METHODS['ros2'].tableau, 'ros2',
+                                     0.0, y0, 1e-3)
+    kept = solver.y
+    u[:] = 1e300
+    solver.step()
+    assert kept is not solver.y and np.array_equal(kept, y0)
+    u[:] = np.inf
+    with pytest.raises(FloatingPointError, match='ros2: non-finite state after the step'):
+        solver.step()
+    assert solver.status == 'failed' and solver.t == pytest.approx(1e-3)
+    with pytest.raises(RuntimeError, match='call reset'):
+        solver.step()
+
+
+@pytest.mark.parametrize('tab', TABLEAUX, ids=lambda tab: tab.name)
+def test_singular_iteration_matrix_is_reported(textbook, tab):
+    # q' = -q/(R C) with R C = -h gamma: the iteration matrix I/(h gamma) - J is exactly 0.
+    h = 1e-3
+    graph = textbook.rc(r=-h * tab.gamma, c=1.0)
+    eqs, code, P = compiled(graph)
+    solver = native.NativeRosenbrock(code.native.bind(np.zeros(0), P), tab, tab.name, 0.0,
+                                     np.array(eqs.initial, dtype=float), h)
+    with pytest.raises(np.linalg.LinAlgError, match='singular at t=0.0'):
+        solver.step()
+    assert solver.status == 'failed'
+
+
+def test_bound_kernel_refuses_arrays_it_cannot_read_in_place():
+    code = compiled(build_model('leg').graph)[1]
+    with pytest.raises(ValueError, match='u must be a contiguous float array'):
+        code.native.bind(np.zeros(2, dtype=int), np.zeros(3))
+    with pytest.raises(ValueError, match='P must be a contiguous float array'):
+        code.native.bind(np.zeros(2), np.zeros((3, 2))[:, 0])
+    bound = code.native.bind(np.zeros(2), np.zeros(3))
+    with pytest.raises(ValueError, match='power matrix: 3 columns for'):
+        bound.set_power_weights(np.zeros((2, 3)))
+
+
+def test_plant_on_the_kernel_walks_as_the_python_plant():
+    model = build_model('quad')
+    plants = [Plant(model, native=flag) for flag in (True, False)]
+    assert plants[0].native is not None and plants[1].native is None
+    assert isinstance(plants[0].solver, native.NativeRosenbrock)
+    currents = np.linspace(-300.0, 300.0, len(model.joints))
+    for k in range(200):
+        for plant in plants:
+            plant.set_currents(currents * np.sin(0.05 * k))
+            plant.step(2)
+    fast, reference = plants
+    np.testing.assert_allclose(fast.y, reference.y, rtol=1e-9, atol=1e-12)
+    e_fast, e_ref = fast.energies, reference.energies
+    np.testing.assert_allclose(e_fast, e_ref, rtol=1e-9, atol=1e-9 * np.abs(e_ref).max())
+    assert fast.stance() == reference.stance()
+    assert fast.power_balance_residual() == pytest.approx(reference.power_balance_residual(),
+                                                          abs=1e-12)
+    assert fast.stored_energy() == pytest.approx(reference.stored_energy(), rel=1e-12)
+
+
+def test_plant_reports_a_failed_native_step_as_a_simulation_error():
+    plant = Plant(build_model('leg'))
+    plant.set_currents([np.inf, 0.0])
+    with pytest.raises(SimulationError, match='leg: integration failed at t = 0.0000 s with a 1 '
+                                              'ms ros2 step'):
+        plant.step()
+
+
+def test_reference_methods_and_options_step_in_python():
+    model = build_model('leg')
+    assert not isinstance(Plant(model, method='radau').solver, native.NativeRosenbrock)
+    plant = Plant(model, solver_options={'autonomous': False})
+    assert not isinstance(plant.solver, native.NativeRosenbrock)
+
+
+def test_unknown_constructs_are_named():
+    source = 'def rhs(t, y, u, P):\n    _y0, = _floats(y)\n    return _array([gamma(_y0)])\n'
+    with pytest.raises(native.TranslationError, match=r"no C form .* 'gamma\(_y0\)'"):
+        native.c_function(source, 'rhs')
+
+
+def run_python(code, **env):
+    import os
+    return subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          env={**os.environ, **env}, timeout=120)
+
+
+LOAD_LEG = (
+    'from quad_bg_sim.bondgraph.codegen import compile_equations\n'
+    'from quad_bg_sim.bondgraph.equations import derive\n'
+    'from quad_bg_sim.models import build_model\n'
+    'from quad_bg_sim.plant import Plant\n'
+    'code = compile_equations(derive(build_model("leg").graph))\n'
+    'print("native" if code.native else "python")\n'
+    'p = Plant(build_model("leg")); p.set_currents([5.0, 5.0]); p.step(10)\n'
+    'print(p.joint_positions())\n')
+
+
+def test_without_a_compiler_the_python_programs_run_with_one_note(tmp_path):
+    result = run_python(LOAD_LEG, CC=str(tmp_path / 'no-such-cc'),
+                        QUAD_BG_SIM_CACHE=str(tmp_path / 'cache'))
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.splitlines()[0] == 'python'
+    notes = [line for line in result.stderr.splitlines() if line.startswith('quad_bg_sim:')]
+    assert notes == [f'quad_bg_sim: native kernel for leg not built (no C compiler '
+                     f'({tmp_path / "no-such-cc"}) on PATH); using the Python kernels']
+
+
+def test_a_compiler_error_is_one_line_and_the_python_programs_run(tmp_path):
+    fake = tmp_path / 'bad-cc'
+    fake.write_text('#!/bin/sh\necho "kernel.c:1: error: broken" >&2\nexit 1\n')
+    fake.chmod(0o755)
+    result = run_python(LOAD_LEG, CC=str(fake), QUAD_BG_SIM_CACHE='')
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.splitlines()[0] == 'python'
+    assert result.stderr == ('quad_bg_sim: native kernel for leg not built (bad-cc failed: '
+                             'kernel.c:1: error: broken); using the Python kernels\n')
+
+
+def test_native_kernels_can_be_switched_off(tmp_path):
+    result = run_python(LOAD_LEG, QUAD_BG_SIM_NATIVE='0',
+                        QUAD_BG_SIM_CACHE=str(tmp_path / 'cache'))
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.splitlines()[0] == 'python' and 'quad_bg_sim:' not in result.stderr
+
+
+def test_the_library_is_cached_next_to_the_code(tmp_path):
+    cache = tmp_path / 'cache'
+    first = run_python(LOAD_LEG, QUAD_BG_SIM_CACHE=str(cache))
+    assert first.stdout.splitlines()[0] == 'native', first.stderr
+    libraries = sorted(p.name for p in cache.glob('leg-*.so'))
+    assert len(libraries) == 1 and libraries[0].endswith(f'-c{native.NATIVE_VERSION}.so')
+    mtime = (cache / libraries[0]).stat().st_mtime_ns
+    second = run_python(LOAD_LEG, QUAD_BG_SIM_CACHE=str(cache))
+    assert second.stdout == first.stdout
+    assert (cache / libraries[0]).stat().st_mtime_ns == mtime
