@@ -30,7 +30,7 @@ import numpy as np
 from .integrate import FixedStepSolver, RosenbrockTableau
 
 # Bump when the generated C changes, so old libraries are not loaded.
-NATIVE_VERSION = 1
+NATIVE_VERSION = 2
 
 _C_FUNCTIONS = {'math.sin': 'sin', 'math.cos': 'cos', 'math.tan': 'tan', 'math.sqrt': 'sqrt',
                 'math.exp': 'exp', 'math.log': 'log', 'math.tanh': 'tanh',
@@ -174,10 +174,11 @@ static int lu_factor(int n, double *a, int *piv)
 
 static void lu_solve(int n, const double *lu, const int *piv, double *b)
 {
-    for (int k = 0; k < n; ++k) {
+    /* Every interchange first (L's rows were swapped with them), then L y = P b, U x = y. */
+    for (int k = 0; k < n; ++k)
         if (piv[k] != k) { double tmp = b[k]; b[k] = b[piv[k]]; b[piv[k]] = tmp; }
+    for (int k = 0; k < n; ++k)
         for (int i = k + 1; i < n; ++i) b[i] -= lu[i * n + k] * b[k];
-    }
     for (int i = n - 1; i >= 0; --i) {
         double s = b[i];
         for (int j = i + 1; j < n; ++j) s -= lu[i * n + j] * b[j];

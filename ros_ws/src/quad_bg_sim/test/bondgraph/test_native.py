@@ -96,6 +96,23 @@ def test_native_steps_equal_the_python_steps(method):
     assert (c.nfev, c.njev, c.nlu) == (python.nfev, python.njev, python.nlu)
 
 
+def test_steps_agree_where_the_lu_factorisation_pivots():
+    # The 3D quadruped standing on its feet: the iteration matrix (condition about 1e9, the
+    # contact springs against the link inertias) swaps rows below its first column, which an
+    # LU solve must apply to the right-hand side before the elimination. From the same state,
+    # one C step and one LAPACK step agree to rounding times that condition.
+    model = build_model('quad3d')
+    angles = [0.1047] * len(model.joints)
+    fast, reference = (Plant(model, initial_angles=angles, native=flag) for flag in (True, False))
+    worst = 0.0
+    for _ in range(60):
+        fast.solver.reset(reference.t, reference.y)
+        reference.solver.step()
+        fast.solver.step()
+        worst = max(worst, np.abs(fast.y - reference.y).max() / np.abs(reference.y).max())
+    assert worst < 1e-8
+
+
 def test_a_step_replaces_y_and_non_finite_states_fail_the_solver():
     m = build_model('leg')
     eqs, code, P = compiled(m.graph)
