@@ -9,6 +9,9 @@ parameters:
   m_link: 0.8333    # kg, each link: complete leg as a uniform rod about the hip, I_yy = m L^2/3
   mu_f: 0.7         # -, foot-ground friction coefficient (as the planar models)
   v_reg: 0.01       # m/s, friction regularisation speed (as the planar models)
-  swing_lift: 0.05  # m, the suspension's rest length shortens by this much while a leg swings
+  swing_lift: 0.13  # m, rest-length shortening in swing: the schedules' reach range, 0.598 - 0.469
+  lift_time: 0.02   # s, the lift's time constant: a tenth of the shortest stance (0.2 s)
+  pad_depth: 0.001  # m, the pad's rounded face comes into full contact over it (C1 force law)
+  K_pad: 2.0e+6     # N/m, rubber foot pad in series with the suspension (E 4 MPa, 50 cm^2, 1 cm)
   hysteresis: 0.02  # rad, contact switching hysteresis on Link1 (as the planar models)
   quaternion_gain: 1.0   # 1/s, pulls the orientation quaternion back to unit norm

@@ -13,11 +13,14 @@ A point of a leg at r = hip + r_rel(θ) (hip at (±a, ±c, −h)) moves with the
 v + ω × r + ṙ_rel (thesis Eq. 4.15-4.17 plus the leg's own motion): three 0-junctions sum those
 flows (TFs and MTFs from the body junctions and the link junctions), and MTFs with the rotation
 matrix entries R_ik(q) project them on the world axes. On the foot, the world z axis carries the
-leg's suspension (C: K·min(z + lift, 0), R: damping while compressed), which is the penalty
-contact with the ground z = 0; world x and y carry regularised Coulomb friction with the normal
-force of the suspension spring. The links' weights act at their centres through the same
-kinematics. While a leg swings (the plant's touchdown/lift-off rule), its suspension's rest
-length shortens by ``swing_lift`` so the foot clears the ground.
+leg's suspension, which is the penalty contact with the ground z = 0: the thesis' spring in
+series with a foot pad, a C1 law (the force and its slope are continuous at touchdown, so the
+linearly implicit integrator's Jacobian sees the contact coming), and a damper that fades in
+with it; world x and y carry regularised Coulomb friction with the normal force of that spring.
+While a leg swings (the plant's touchdown/lift-off rule) the suspension's rest length shortens by
+``swing_lift``, through a first-order lift state driving a flow source, so the spring is loaded
+smoothly at touchdown and the lift's work appears in the power balance. The links' weights act
+at their centres through the same kinematics.
 """
 
 from .legs import add_two_link_leg, JointParts
@@ -142,20 +145,42 @@ def add_spatial_leg(g: BondGraph, leg: str, group: str, hip: tuple[str, str, str
                   {'x': [(upper, f'{half}*cos({t1})'), (lower, f'{half}*cos({t2})')],
                    'z': [(upper, f'{half}*sin({t1})'), (lower, f'{half}*sin({t2})')]},
                   ('x', 'y', 'z'))
-    stiffness, damping = suspension
+    spring, damping = suspension
+    # The thesis' suspension spring in series with the foot pad's contact compliance.
+    stiffness = f'({spring}*K_pad/({spring} + K_pad))'
+    # The suspension's rest length shortens by the lift state: a signal state that follows
+    # swing_lift while the leg swings and returns to zero in stance, with time constant
+    # lift_time, so a touchdown loads the spring smoothly instead of with a step.
     stance = g.add_input(f'stance_{leg}')
-    lift = f'swing_lift*(1 - {stance})'
-    height = f'q_{leg}_suspension + {lift}'
+    lift_rate = f'(swing_lift*(1 - {stance}) - lift_{leg})/lift_time'
+    g.add_state(f'lift_{leg}', lift_rate)
     g.add('1', f'{leg}_foot_contact')
     g.connect(foot['z'], f'{leg}_foot_contact')
+    # Spring and damper deflect with the foot's height plus the lift: a 0-junction adds the
+    # lift's rate (a flow source, the suspension's actuator) to the foot's vertical velocity, so
+    # the spring's state is the foot's height above the ground plus the lift.
+    g.add('0', f'{leg}_suspension_travel')
+    g.add('Sf', f'{leg}_suspension_lift', flow=lift_rate, role='suspension_lift')
+    g.add('1', f'{leg}_suspension_joint')
+    g.connect(f'{leg}_foot_contact', f'{leg}_suspension_travel')
+    g.connect(f'{leg}_suspension_lift', f'{leg}_suspension_travel')
+    g.connect(f'{leg}_suspension_travel', f'{leg}_suspension_joint')
+    height = f'q_{leg}_suspension'
+    # C1 penalty law: the pad stiffens over its first pad_depth of compression (its rounded face
+    # comes into full contact), so the force and the linearly implicit integrator's Jacobian
+    # are continuous at touchdown. With s = min(max(-q, 0), w), r = max(-q - w, 0):
+    # N = K (s^2/(2w) + r), stored energy K (s^3/(6w) + r^2/2 + s r/2).
+    s_depth, r_depth = 'min(max(-q, 0), pad_depth)', 'max(-q - pad_depth, 0)'
     g.add('C', f'{leg}_suspension', role='suspension_spring',
-          effort_law=f'{stiffness}*min(q + {lift}, 0)',
-          energy=f'{stiffness}/2*min(q + {lift}, 0)**2')
+          effort_law=f'-{stiffness}*(({s_depth})**2/(2*pad_depth) + {r_depth})',
+          energy=f'{stiffness}*(({s_depth})**3/(6*pad_depth) + ({r_depth})**2/2'
+                 f' + ({s_depth})*({r_depth})/2)')
     g.add('R', f'{leg}_suspension_damper', role='suspension_damping',
-          effort_law=f'{damping}*f*heaviside(-({height}))')
-    g.connect(f'{leg}_foot_contact', f'{leg}_suspension')
-    g.connect(f'{leg}_foot_contact', f'{leg}_suspension_damper')
-    normal = f'max(0, -{stiffness}*({height}))'
+          effort_law=f'{damping}*f*min(max(-{height}, 0), pad_depth)/pad_depth')
+    g.connect(f'{leg}_suspension_joint', f'{leg}_suspension')
+    g.connect(f'{leg}_suspension_joint', f'{leg}_suspension_damper')
+    s_h = f'min(max(-{height}, 0), pad_depth)'
+    normal = f'{stiffness}*(({s_h})**2/(2*pad_depth) + max(-{height} - pad_depth, 0))'
     for axis, other in (('x', 'y'), ('y', 'x')):
         other_speed = _world_speed(other, hip, leg, t1, t2)
         g.add('R', f'{leg}_traction_{axis}', role='foot_friction',

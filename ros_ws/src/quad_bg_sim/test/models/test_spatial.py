@@ -8,9 +8,12 @@ from quad_bg_sim.bondgraph import BondGraph
 from quad_bg_sim.bondgraph.codegen import compile_equations
 from quad_bg_sim.bondgraph.equations import derive
 from quad_bg_sim.bondgraph.integrate import make_solver
+from quad_bg_sim.contact import LegContact
 from quad_bg_sim.models import build_model
 from quad_bg_sim.models.spatial import add_rigid_body
 from quad_bg_sim.plant import Plant
+from quad_bg_sim.runner import make_controller, resolve_gait
+from quad_gait.gaits import load_gaits
 from quad_gait.servo import load_servo
 
 INERTIA = (1.0, 2.0, 3.0)
@@ -103,16 +106,26 @@ def _static_loads(model, angles):
     return n_front, n_rear, front, rear
 
 
+def _contact_stiffness(p, spring):
+    """Suspension spring in series with the foot pad."""
+    return p[spring] * p['K_pad'] / (p[spring] + p['K_pad'])
+
+
+def _compression(p, spring, load):
+    """Compression of the C1 penalty law under ``load``: past its quadratic first pad_depth."""
+    return load / _contact_stiffness(p, spring) + p['pad_depth'] / 2
+
+
 def test_standing_settles_where_the_suspension_stiffnesses_put_it(standing):
     model, plant, _ = standing
     p = model.parameters
     angles = plant.joint_positions()[:2]
     n_front, n_rear, front, rear = _static_loads(model, angles)
-    d_front, d_rear = n_front / p['K_f1'], n_rear / p['K_r1']
+    d_front, d_rear = _compression(p, 'K_f1', n_front), _compression(p, 'K_r1', n_rear)
     idx = {n: i for i, n in enumerate(plant.equations.states)}
     deflection = {leg: -plant.y[idx[f'q_{leg}_suspension']] for leg in model.legs}
     assert deflection['rear_left'] == pytest.approx(d_rear, rel=0.02)
-    assert deflection['front_left'] == pytest.approx(d_front, abs=1e-6)
+    assert deflection['front_left'] == pytest.approx(d_front, rel=0.02)
     pose = plant.pose()
     pitch = 2 * np.arcsin(pose[5])
     # The rear sinks by d_rear, the front by d_front: the nose rises by their difference.
@@ -124,3 +137,161 @@ def test_standing_is_steady_and_balances_power(standing):
     _, plant, residual = standing
     assert np.abs(plant.twist()).max() < 1e-3
     assert residual < 1e-9
+
+
+def _suspension(model, leg='front_left'):
+    spring = model.graph.elements[f'{leg}_suspension']
+    return spring.params['effort_law'], spring.params['energy']
+
+
+def test_penalty_law_is_c1_and_its_energy_is_the_springs():
+    model = build_model('quad3d')
+    p = model.parameters
+    effort, energy = _suspension(model)
+    q = sp.Symbol('q')
+    env = {sp.Symbol(k): v for k, v in model.graph.parameters.items()}
+    e = sp.lambdify(q, sp.sympify(effort, locals={'q': q}).subs(env), 'math')
+    h = sp.lambdify(q, sp.sympify(energy, locals={'q': q}).subs(env), 'math')
+    w, k = p['pad_depth'], _contact_stiffness(p, 'K_f1')
+    # e = dH/dq everywhere (central differences), no force above the ground.
+    dq = 1e-9
+    for x in np.linspace(-5 * w, 2 * w, 701):
+        assert e(x) == pytest.approx((h(x + dq) - h(x - dq)) / (2 * dq), rel=1e-4, abs=1e-2)
+    assert e(1e-3) == 0.0 and h(1e-3) == 0.0
+    # Continuous force and stiffness at the ground and at the end of the pad's soft first part.
+    for x in (0.0, -w):
+        assert e(x + 1e-12) == pytest.approx(e(x - 1e-12), abs=1e-3)
+        slope_above = (e(x + 2e-9) - e(x + 1e-9)) / 1e-9
+        slope_below = (e(x - 1e-9) - e(x - 2e-9)) / 1e-9
+        assert slope_above == pytest.approx(slope_below, abs=1e-3 * k)
+    # Past pad_depth the law is the series stiffness, offset by half the soft part.
+    assert -e(-3 * w) == pytest.approx(k * 2.5 * w, rel=1e-9)
+
+
+def test_swing_lift_is_the_range_of_the_schedules_vertical_reach():
+    model = build_model('quad3d')
+    p = model.parameters
+    gait = load_gaits()['trot']
+    t = np.arange(0.0, 2.0, 1e-3)
+    angles = np.array([gait.reference(x, model.joints)[0] for x in t])
+    reach = p['L_leg'] / 2 * (np.cos(angles[:, ::2]) + np.cos(angles[:, 1::2]))
+    spread = reach.max() - reach.min()
+    # A swinging foot clears the lowest stance foot of a level body, with no more than 5 mm
+    # to spare: the lift is the schedules' number, not a tuned one.
+    assert spread <= p['swing_lift'] < spread + 5e-3
+
+
+@pytest.fixture(scope='module')
+def lifted():
+    """Stand for 1 s, then switch the front-left leg to swing for 0.1 s."""
+    model = build_model('quad3d')
+    angles = np.array([0.1047, 0.1047] * 4)
+    plant = Plant(model, step=1e-3, initial_angles=angles)
+    servo = load_servo('quad3d', model.joints)
+
+    def hold(n):
+        residual = 0.0
+        for _ in range(n):
+            currents = servo.currents(plant.joint_positions(), plant.joint_velocities(),
+                                      angles, np.zeros(8), np.zeros(8))
+            plant.set_currents(currents)
+            plant.step(2)
+            residual = max(residual, plant.power_balance_residual())
+        return residual
+
+    hold(500)
+    # The plant's contact rule keeps a leg that does not move in its state: set swing directly.
+    plant.u[plant.equations.inputs.index('stance_front_left')] = 0.0
+    t0, e0, stored0 = plant.t, plant.energy_totals(), plant.stored_energy()
+    residual = hold(50)
+    return model, plant, plant.t - t0, e0, stored0, residual
+
+
+def test_lift_follows_the_swing_with_its_time_constant(lifted):
+    model, plant, elapsed, _, _, _ = lifted
+    p = model.parameters
+    idx = plant._state_index
+    expected = p['swing_lift'] * (1 - np.exp(-elapsed / p['lift_time']))
+    assert plant.y[idx['lift_front_left']] == pytest.approx(expected, rel=1e-3)
+    assert plant.y[idx['lift_rear_left']] == 0.0
+    # The foot is off the ground (no spring force); the other three carry the body.
+    assert plant.y[idx['q_front_left_suspension']] > 0.0
+    assert np.isfinite(plant.y).all()
+
+
+def test_lifting_balances_power_and_energy(lifted):
+    _, plant, _, e0, stored0, residual = lifted
+    assert residual < 1e-9
+    e1 = plant.energy_totals()
+    delta = {k: e1[k] - e0[k] for k in e1}
+    sources = sum(v for k, v in delta.items() if k.startswith(('drive_', 'source_')))
+    dissipated = sum(v for k, v in delta.items() if k.startswith('dissipated_'))
+    stored = plant.stored_energy() - stored0
+    throughput = max(abs(sources), abs(dissipated), abs(stored))
+    assert abs(delta['source_suspension_lift']) > 0.0          # the lift's actuator works
+    # Integration accuracy, not structure: the lift's rate steps at the switch and the foot
+    # unloads within a fraction of a step (0.2 % at 1 ms, 0.03 % at 0.25 ms).
+    assert abs(sources - stored - dissipated) < 5e-3 * throughput
+
+
+@pytest.mark.parametrize('gait', ['trot', 'pace', 'bound', 'amble'])
+def test_touchdowns_integrate_with_the_thesis_stiffness(gait):
+    # Feet lift off and touch down in the first 1.1 s; the front suspension has the thesis'
+    # K_f1 = 1e10 N/m, in series with the pad.
+    model = build_model('quad3d')
+    assert model.parameters['K_f1'] == 1e10
+    controller = make_controller(model, resolve_gait(model, gait))
+    plant = Plant(model, step=1e-3,
+                  initial_angles=controller.gait.reference(0.0, model.joints)[0])
+    residual = 0.0
+    for k in range(550):
+        _, currents = controller.command(round(k * 2e-3, 9), plant.joint_positions(),
+                                         plant.joint_velocities())
+        plant.set_currents(currents)
+        plant.step(2)
+        residual = max(residual, plant.power_balance_residual())
+    assert np.isfinite(plant.y).all()
+    assert plant.contact_switches >= 2
+    assert residual < 1e-9
+
+
+def _inside_margin(points: np.ndarray) -> float:
+    """Signed distance [m] of the origin inside the convex polygon ``points`` (any order)."""
+    centre = points.mean(axis=0)
+    order = np.argsort(np.arctan2(points[:, 1] - centre[1], points[:, 0] - centre[0]))
+    ring = points[order]
+    margins = []
+    for a, b in zip(ring, np.roll(ring, -1, axis=0)):
+        edge = b - a
+        inward = np.array([-edge[1], edge[0]]) / np.linalg.norm(edge)
+        margins.append(float(np.dot(-a, inward)))
+    return min(margins)
+
+
+def test_amble_leaves_the_centre_of_mass_outside_when_a_rear_leg_swings():
+    # Why the 3D amble tips (docs/model.md §9): the schedules keep every foot ahead of its hip.
+    model = build_model('quad3d')
+    p = model.parameters
+    gait = load_gaits()['amble']
+    half = p['L_leg'] / 2
+    contacts = {leg: LegContact(p['hysteresis']) for leg in model.legs}
+    t = np.arange(0.0, 4.0, 1e-3)
+    angles = np.array([gait.reference(x, model.joints)[0] for x in t])
+    for i, leg in enumerate(model.legs):
+        contacts[leg].reset(angles[0, 2 * i])
+    worst = {}
+    for k in range(len(t)):
+        for i, leg in enumerate(model.legs):
+            contacts[leg].update(angles[k, 2 * i])
+        stance = [contacts[leg].stance for leg in model.legs]
+        if sum(stance) != 3:
+            continue
+        feet = np.array([[model.hips[leg][0] + half * (np.sin(angles[k, 2 * i])
+                                                       + np.sin(angles[k, 2 * i + 1])),
+                          model.hips[leg][1]]
+                         for i, leg in enumerate(model.legs) if stance[i]])
+        swinging = model.legs[stance.index(False)]
+        worst[swinging] = min(worst.get(swinging, np.inf), _inside_margin(feet))
+    assert set(worst) == set(model.legs)
+    assert worst['front_left'] > 0.02 and worst['front_right'] > 0.02
+    assert worst['rear_left'] < -0.02 and worst['rear_right'] < -0.02
