@@ -91,3 +91,33 @@ def test_bag_carries_the_run_parameters(recorded):
     parameters = run['settings']['parameters']
     assert parameters['M_b'] == 600.0 and parameters['mu_f'] == 0.7
     assert not metrics['parameter_differences']
+
+
+def test_a_3d_run_compares_from_its_bag_as_offline(tmp_path):
+    # The 3D model is one more model: its bag (full 3D odometry) gives the offline metrics.
+    bag = tmp_path / 'bound3d'
+    args = ['--model', 'quad3d_held', '--gait', 'bound', '--duration', '2']
+    result = subprocess.run([_exe('quad_bg_sim', 'bringup'), *args, '--rtf', '0', '--record',
+                             str(bag), '--out', str(tmp_path / 'out')],
+                            capture_output=True, text=True, env=_env(88), timeout=600)
+    assert result.returncode == 0, result.stderr[-3000:]
+    offline = json.loads(subprocess.run(
+        [_exe('quad_bg_sim', 'simulate'), *args, '--json', '--quiet'], capture_output=True,
+        text=True, check=True, env=_env(88), timeout=600).stdout)
+    compared = subprocess.run(
+        [_exe('quad_msgs_tools', 'compare'), str(bag), '--out', str(tmp_path / 'cmp')],
+        capture_output=True, text=True, env=_env(88), timeout=600)
+    assert compared.returncode == 0, compared.stderr[-3000:]
+    run = json.loads((tmp_path / 'cmp' / 'metrics.json').read_text())['runs']['bound3d']
+    assert (run['model'], run['gait']) == ('quad3d_held', 'bound')
+    assert offline['distance_x_m'] > 0.5
+    assert run['distance_x_m'] == pytest.approx(offline['distance_x_m'], rel=0.03)
+    assert run['energy_J']['positive'] == pytest.approx(offline['energy_J']['positive'],
+                                                        rel=0.03)
+    assert abs(run['drift_y_m']) < 1e-4 and abs(run['heading_rad']) < 1e-4
+    from rosbags.highlevel import AnyReader
+    with AnyReader([bag]) as reader:
+        connections = [c for c in reader.connections if c.topic == '/odom']
+        heights = [reader.deserialize(raw, c.msgtype).pose.pose.position.z
+                   for c, _, raw in reader.messages(connections=connections)]
+    assert 0.68 < min(heights) and max(heights) < 0.71

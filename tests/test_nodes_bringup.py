@@ -64,7 +64,8 @@ def test_ten_seconds_of_trot_travel_as_far_as_offline(tmp_path, offline_trot, rt
 
 
 PAIRS = [('leg', 'swing'), ('biped_single', 'walk'), ('biped', 'walk'), ('quad', 'trot'),
-         ('quad', 'pace'), ('quad', 'bound'), ('quad', 'amble')]
+         ('quad', 'pace'), ('quad', 'bound'), ('quad', 'amble'), ('quad3d_held', 'trot'),
+         ('quad3d_held', 'bound'), ('quad3d', 'pace')]
 
 
 @pytest.mark.parametrize('model, gait', PAIRS)
@@ -77,7 +78,7 @@ def test_every_model_and_gait_runs_through_the_graph(tmp_path, model, gait):
     assert metrics['duration_s'] == pytest.approx(1.0)
     assert metrics['power_balance_max_rel'] < 1e-6
     assert max(metrics['tracking_rms_rad'].values()) < 0.05
-    if model != 'leg':
+    if model not in ('leg', 'quad3d'):      # quad3d tips over (docs/model.md section 9)
         assert metrics['distance_x_m'] > 0.0
 
 

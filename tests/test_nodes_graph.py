@@ -197,6 +197,47 @@ def test_1khz_with_the_leg(tmp_path):
     assert report['ticks'] == 4000 and report['commands_accepted'] >= 0.9 * 4000
 
 
+def test_3d_odometry_is_the_integral_of_its_twist(tmp_path):
+    # The 3D model in lockstep: the full pose (height, attitude quaternion) and the body-frame
+    # twist whose rotation into odom integrates to the position.
+    domain = 79
+    probe = Probe(domain, {'odom': Odometry, 'robot_description': String},
+                  latched=['robot_description'])
+    try:
+        with processes(sim(tmp_path, domain, model='quad3d_held', real_time_factor=0.0),
+                       gait_node(tmp_path, domain, model='quad3d_held')) as (s, _):
+            s.wait_for_log('clock running', 90)
+            wait_until(lambda: len(probe.received['odom']) > 1500, 120, '3 s of odometry')
+            received = list(probe.received['odom'])
+            description = probe.received['robot_description'][0][1].data
+    finally:
+        probe.close()
+    assert '<robot name="quad3d_held">' in description
+    # The state at t = 0 is re-published until the gait node answers it: keep it once.
+    first = {}
+    for _, m in received:
+        first.setdefault(cv.stamp_ns(m.header.stamp), m)
+    odom = [first[k] for k in sorted(first)]
+    assert (odom[0].header.frame_id, odom[0].child_frame_id) == ('odom', 'base_link')
+    t = np.array(sorted(first)) * 1e-9
+    assert np.allclose(np.diff(t), 2e-3)    # lockstep: every state, in order
+    position = np.array([[m.pose.pose.position.x, m.pose.pose.position.y,
+                          m.pose.pose.position.z] for m in odom])
+    q = np.array([[m.pose.pose.orientation.w, m.pose.pose.orientation.x,
+                   m.pose.pose.orientation.y, m.pose.pose.orientation.z] for m in odom])
+    linear = np.array([[m.twist.twist.linear.x, m.twist.twist.linear.y,
+                        m.twist.twist.linear.z] for m in odom])
+    assert np.abs(np.linalg.norm(q, axis=1) - 1.0).max() < 1e-9
+    # Standing on its suspensions, 0.70 m up, level to a hundredth of a radian.
+    assert 0.68 < position[:, 2].min() and position[:, 2].max() < 0.71
+    assert np.abs(q[:, 1:3]).max() < 0.005
+    world = np.array([cv.rotation(qk) @ vk for qk, vk in zip(q, linear)])
+    integrated = np.sum(0.5 * (world[1:] + world[:-1]) * np.diff(t)[:, None], axis=0)
+    travelled = position[-1] - position[0]
+    assert travelled[0] > 0.3, 'the trot moves the body forward'
+    assert integrated == pytest.approx(travelled, abs=2e-3)
+
+
 @REAL_TIME
 def test_killing_the_gait_node_zeroes_the_currents_and_a_restart_resumes(tmp_path):
     domain = 72

@@ -58,7 +58,8 @@ def forward_kinematics(urdf: str, positions: dict[str, float]) -> dict[str, np.n
     return {link.get('name'): frame(link.get('name'))[0] for link in root.findall('link')}
 
 
-@pytest.mark.parametrize('model_id', ['leg', 'biped_single', 'biped', 'quad'])
+@pytest.mark.parametrize('model_id', ['leg', 'biped_single', 'biped', 'quad', 'quad3d',
+                                      'quad3d_held'])
 def test_urdf_feet_are_where_the_simulator_has_them(model_id):
     model = build_model(model_id)
     urdf = urdf_from_model(model)
@@ -72,9 +73,10 @@ def test_urdf_feet_are_where_the_simulator_has_them(model_id):
         theta = rng.uniform(-1.0, 1.0, len(model.joints))
         frames = forward_kinematics(urdf, dict(zip(model.joints, theta)))
         for leg, points in leg_points(model, theta).items():
-            hx, hy = model.hips[leg][:2]
+            # Planar hips are (x, y) at the body's height; the 3D model's are 0.1 m below it.
+            hx, hy, hz = (*model.hips[leg], 0.0)[:3]
             foot = frames[f'{leg}_foot']
-            assert foot == pytest.approx([hx + points[-1][0], hy, points[-1][1]], abs=1e-9)
+            assert foot == pytest.approx([hx + points[-1][0], hy, hz + points[-1][1]], abs=1e-9)
 
 
 def test_urdf_mimic_joints_undo_the_upper_link():

@@ -4,7 +4,7 @@
 # described (with its range) in the node's ParameterDescriptor.
 sim:
   ros__parameters:
-    # Model id: leg, biped_single, biped or quad.
+    # Model id: leg, biped_single, biped, quad, quad3d or quad3d_held (docs/model.md).
     model: quad
     # Not set by default (a parameter file cannot hold an empty list):
     #   params_files: ['table.yaml', ...]   parameter tables replacing the model's own

@@ -21,7 +21,7 @@ def generate_launch_description() -> LaunchDescription:
     rate = LaunchConfiguration('publish_rate')
     return LaunchDescription([
         DeclareLaunchArgument('model', default_value='quad',
-                              description='leg, biped_single, biped, quad or quad3d'),
+                              description='leg, biped_single, biped, quad, quad3d or quad3d_held'),
         DeclareLaunchArgument('gait', default_value='trot',
                               description='a gait of quad_gait config/gaits.yaml for the model'),
         DeclareLaunchArgument('real_time_factor', default_value='1.0',

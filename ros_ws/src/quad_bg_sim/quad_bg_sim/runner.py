@@ -23,7 +23,7 @@ from .record import RunRecord
 
 # quad3d: the thesis ran its 3D model with the pace only (MODEL.md §9).
 DEFAULT_GAIT = {'leg': 'swing', 'biped_single': 'walk', 'biped': 'walk', 'quad': 'trot',
-                'quad3d': 'pace'}
+                'quad3d': 'pace', 'quad3d_held': 'pace'}
 
 
 @dataclass

@@ -22,6 +22,7 @@ models:
   biped: [front, rear]
   quad: [front_left, front_right, rear_left, rear_right]
   quad3d: [front_left, front_right, rear_left, rear_right]
+  quad3d_held: [front_left, front_right, rear_left, rear_right]
 
 patterns:
   first_step: {link1: SF1, link2: SF2}    # thesis Eq. 3.9 / 3.10
@@ -43,7 +44,7 @@ gaits:
       rear: [second_step]
 
   trot:
-    models: [quad, quad3d]
+    models: [quad, quad3d, quad3d_held]
     note: 'thesis section 4.4.1 (same label): diagonal pairs, Legs 1+4 then Legs 2+3'
     legs:
       front_left: [first_step]     # Leg 1
@@ -52,7 +53,7 @@ gaits:
       rear_right: [first_step]     # Leg 4
 
   pace:
-    models: [quad, quad3d]
+    models: [quad, quad3d, quad3d_held]
     note: 'thesis section 4.4.2 calls this gait "bound": lateral pairs, Legs 1+3 then Legs 2+4'
     legs:
       front_left: [first_step]     # Leg 1
@@ -61,7 +62,7 @@ gaits:
       rear_right: [second_step]    # Leg 4
 
   bound:
-    models: [quad, quad3d]
+    models: [quad, quad3d, quad3d_held]
     note: 'thesis section 4.4.3 calls this gait "pace": front pair, then rear pair'
     legs:
       front_left: [first_step]     # Leg 1
@@ -70,7 +71,7 @@ gaits:
       rear_right: [second_step]    # Leg 4
 
   amble:
-    models: [quad, quad3d]
+    models: [quad, quad3d, quad3d_held]
     note: >-
       thesis section 4.4.4 (same label): one leg at a time in the order 1-4-2-3, one slot
       each, the other three held; statically stable

@@ -86,9 +86,10 @@ models:
       rear_right_link1: 1.95
       rear_right_link2: 0.64
 
-  quad3d:
-    # Provisional: Table 4.6 gives no I_w; the link inertia here is the table's leg I_yy (the
-    # pitch axis the motors drive). Replace i_w with the 3D engine's documented link inertia.
+  # Both 3D models (foot contact, hips held) have the same actuators.
+  quad3d: &quad3d
+    # Table 4.6 gives no I_w: the link inertia is the table's leg I_yy (the pitch axis the
+    # motors drive), as the 3D model's own I_w (quad_bg_sim config/quad3d_contact.yaml).
     # With J = 1.2 kg m^2 the default gains give kp = 2.0e4 N m/rad: the sampled loop's margins do
     # not depend on J, so a lighter link cannot be made stiffer without losing stability.
     source: 'thesis Table 4.6 (3D quadruped): R_m 0.2, mu1 1.95, mu2 0.64, mu3 2.1, mu4 0.7'
@@ -106,3 +107,5 @@ models:
       rear_left_link2: 0.7
       rear_right_link1: 2.1
       rear_right_link2: 0.7
+
+  quad3d_held: *quad3d

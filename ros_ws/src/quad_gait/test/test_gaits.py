@@ -46,7 +46,7 @@ def test_shipped_gaits(gaits):
     assert gaits['swing'].models == ('leg',)
     assert gaits['walk'].models == ('biped_single', 'biped')
     for name in ('trot', 'pace', 'bound', 'amble'):
-        assert gaits[name].models == ('quad', 'quad3d')
+        assert gaits[name].models == ('quad', 'quad3d', 'quad3d_held')
         assert gaits[name].legs == QUAD_LEGS
     assert gaits['amble'].n_slots == 4 and gaits['amble'].cycle_duration == 4.0
     assert gaits['trot'].period == 1.0 and gaits['trot'].cycle_duration == 1.0

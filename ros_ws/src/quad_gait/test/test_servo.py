@@ -230,15 +230,17 @@ def test_servo_rejects_bad_springs(springs, match):
     ('biped', ['front_link1', 'front_link2', 'rear_link1', 'rear_link2'], [2.1, 0.7, 1.95, 0.64]),
     ('quad', QUAD_JOINTS, [2.1, 0.7, 2.1, 0.7, 1.95, 0.64, 1.95, 0.64]),
     ('quad3d', QUAD_JOINTS, [1.95, 0.64, 1.95, 0.64, 2.1, 0.7, 2.1, 0.7]),
+    ('quad3d_held', QUAD_JOINTS, [1.95, 0.64, 1.95, 0.64, 2.1, 0.7, 2.1, 0.7]),
 ])
 def test_load_servo_uses_thesis_tables(model, joints, mus):
     servo = load_servo(model, joints)
     np.testing.assert_allclose(servo.mu, mus)
     np.testing.assert_allclose(servo.r_shunt, 0.1)   # 1 / C_m, C_m = 10 F
-    r_m = 0.2 if model == 'quad3d' else 0.1
+    spatial = model.startswith('quad3d')
+    r_m = 0.2 if spatial else 0.1
     np.testing.assert_allclose(servo.r_total, 0.1 + r_m)
-    if model != 'quad3d':
-        np.testing.assert_allclose(servo.inertia, 6.0)   # I_m 1 + I_w 5
+    # I_m 1 + I_w: 5 (Table 3.3), 0.2 (the leg's I_yy of Table 4.6)
+    np.testing.assert_allclose(servo.inertia, 1.2 if spatial else 6.0)
     pairs = [(i, j) for i, j, _ in servo.springs]
     if model == 'biped_single':
         assert pairs == []

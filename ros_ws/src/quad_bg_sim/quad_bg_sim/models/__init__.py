@@ -106,7 +106,8 @@ def _planar(model_id: str, legs: dict, links_per_leg: int, description: str):
 
 def _standing_on_longest_legs(model: Model, angles: Mapping[str, float]) -> dict[str, float]:
     # The body starts level, as high as its longest leg reaches: that foot touches the ground,
-    # the others hang above it (their heights are the suspensions' initial states).
+    # the others hang above it (their heights are the suspensions' initial states). A held
+    # suspension starts undeflected: it holds the hip where it starts.
     p = model.parameters
     half = p['L_leg'] / 2
     reach = {leg: half * (math.cos(angles[f'{leg}_link1']) + math.cos(angles[f'{leg}_link2']))
@@ -114,24 +115,27 @@ def _standing_on_longest_legs(model: Model, angles: Mapping[str, float]) -> dict
     z0 = p['h'] + max(reach.values())
     values = {'z': z0}
     for leg in model.legs:
-        values[f'q_{leg}_suspension'] = z0 - p['h'] - reach[leg]
+        values[f'q_{leg}_suspension'] = 0.0 if model.name == 'quad3d_held' \
+            else z0 - p['h'] - reach[leg]
     return values
 
 
-def _quad3d(params: Mapping[str, float]) -> Model:
-    derived = {**params, 'M_total': params['M_b'] + 8 * params['m_link']}
-    g = _graph_with('quad3d', 'Three-dimensional quadruped (thesis §4.3)', derived)
-    parts = build_spatial(g)
-    hips, lengths = {}, {}
-    for leg, (_, (xh, yh, zh), _) in QUAD3D_LEGS.items():
-        hips[leg] = tuple(float(sp.sympify(e).subs(params)) for e in (xh, yh, zh))
-        for p in parts[leg]:
-            lengths[p.joint] = params['L_leg'] / 2
-    ordered = tuple(p for leg in QUAD3D_LEGS for p in parts[leg])
-    return Model('quad3d', g, tuple(QUAD3D_LEGS), ordered, walking=True, hips=hips,
-                 link_lengths=lengths, knees={leg: f'{leg}_knee_spring' for leg in QUAD3D_LEGS},
-                 spatial=True, initial_states=_standing_on_longest_legs,
-                 traction_axes=('x', 'y'))
+def _spatial(model_id: str, title: str, held: bool) -> Callable[[Mapping[str, float]], Model]:
+    def build(params: Mapping[str, float]) -> Model:
+        derived = {**params, 'M_total': params['M_b'] + 8 * params['m_link']}
+        g = _graph_with(model_id, title, derived)
+        parts = build_spatial(g, held)
+        hips, lengths = {}, {}
+        for leg, (_, (xh, yh, zh), _) in QUAD3D_LEGS.items():
+            hips[leg] = tuple(float(sp.sympify(e).subs(params)) for e in (xh, yh, zh))
+            for p in parts[leg]:
+                lengths[p.joint] = params['L_leg'] / 2
+        ordered = tuple(p for leg in QUAD3D_LEGS for p in parts[leg])
+        return Model(model_id, g, tuple(QUAD3D_LEGS), ordered, walking=True, hips=hips,
+                     link_lengths=lengths,
+                     knees={leg: f'{leg}_knee_spring' for leg in QUAD3D_LEGS}, spatial=True,
+                     initial_states=_standing_on_longest_legs, traction_axes=('x', 'y'))
+    return build
 
 
 _BIPED_LEGS = {'front': ('front', ('l1', '0'), True), 'rear': ('rear', ('-l2', '0'), False)}
@@ -150,7 +154,11 @@ MODELS: dict[str, tuple[Callable[[Mapping[str, float]], Model], tuple[str, ...]]
               ('table_3_3_planar.yaml', 'planar_contact.yaml')),
     'quad': (_planar('quad', _QUAD_LEGS, 2, 'Planar quadruped (thesis §4.2)'),
              ('table_3_3_planar.yaml', 'planar_contact.yaml')),
-    'quad3d': (_quad3d, ('table_4_6_quad3d.yaml', 'quad3d_contact.yaml')),
+    'quad3d': (_spatial('quad3d', 'Three-dimensional quadruped (thesis §4.3)', held=False),
+               ('table_4_6_quad3d.yaml', 'quad3d_contact.yaml')),
+    'quad3d_held': (_spatial('quad3d_held', 'Three-dimensional quadruped, hips held by their'
+                             ' suspensions (thesis §4.3)', held=True),
+                    ('table_4_6_quad3d.yaml', 'quad3d_contact.yaml')),
 }
 
 

@@ -51,7 +51,8 @@ def add_rigid_body(g: BondGraph, gravity: bool = True) -> None:
     """
     Add the 6-DOF body: inertias, Euler junction structure, gravity, pose states.
 
-    Needs parameters ``M_total``, ``I_bx``, ``I_by``, ``I_bz``, ``quaternion_gain`` (and ``g``).
+    Needs parameters ``M_total``, ``I_bx``, ``I_by``, ``I_bz``, ``quaternion_gain`` (and ``M_b``
+    and ``g`` with gravity).
     """
     for axis in _AXES:
         for kind, inertia, role in (('v', 'M_total', 'body_mass'),
@@ -69,8 +70,10 @@ def add_rigid_body(g: BondGraph, gravity: bool = True) -> None:
         g.connect(f'body_w{a}', f'ejs_r_{a}{b}')
         g.connect(f'ejs_r_{a}{b}', f'body_w{b}')
     if gravity:
+        # The body's own weight; the links weigh at their centres (add_spatial_leg), although
+        # their mass moves with the body's translational inertia M_total.
         for axis in _AXES:
-            g.add('Se', f'body_weight_{axis}', effort=f'-M_total*g*({_R[("z", axis)]})',
+            g.add('Se', f'body_weight_{axis}', effort=f'-M_b*g*({_R[("z", axis)]})',
                   role='gravity')
             g.connect(f'body_weight_{axis}', f'body_v{axis}')
     wx, wy, wz = 'body_wx_rate', 'body_wy_rate', 'body_wz_rate'
@@ -130,11 +133,14 @@ def _point(g: BondGraph, name: str, hip: tuple[str, str, str], rel: dict[str, st
 
 
 def add_spatial_leg(g: BondGraph, leg: str, group: str, hip: tuple[str, str, str],
-                    suspension: tuple[str, str]) -> tuple[JointParts, JointParts]:
+                    suspension: tuple[str, str],
+                    held: bool = False) -> tuple[JointParts, JointParts]:
     """
     Add a complete leg with its suspension, foot contact, friction and link weights.
 
     :param suspension: parameter names of the leg's suspension stiffness and damping.
+    :param held: hold the hip by its suspension instead (``quad3d_held``, see
+        :func:`_add_held_suspension`): no foot contact, no lift.
     """
     upper, lower = add_two_link_leg(g, leg, group)
     t1, t2 = upper.angle, lower.angle
@@ -144,10 +150,68 @@ def add_spatial_leg(g: BondGraph, leg: str, group: str, hip: tuple[str, str, str
                    'z': f'(-{half}*cos({t1}) - {half}*cos({t2}))'},
                   {'x': [(upper, f'{half}*cos({t1})'), (lower, f'{half}*cos({t2})')],
                    'z': [(upper, f'{half}*sin({t1})'), (lower, f'{half}*sin({t2})')]},
-                  ('x', 'y', 'z'))
+                  ('x', 'y') if held else ('x', 'y', 'z'))
+    if held:
+        normal = _add_held_suspension(g, leg, hip, suspension)
+    else:
+        normal = _add_foot_contact(g, leg, suspension, foot['z'])
+    for axis, other in (('x', 'y'), ('y', 'x')):
+        other_speed = _world_speed(other, hip, leg, t1, t2)
+        g.add('R', f'{leg}_traction_{axis}', role='foot_friction',
+              effort_law=f'mu_f*{normal}*f/sqrt(f**2 + ({other_speed})**2 + v_reg**2)')
+        g.connect(foot[axis], f'{leg}_traction_{axis}')
+    for parts, rel, rates in (
+            (upper, {'x': f'L_leg/4*sin({t1})', 'z': f'-L_leg/4*cos({t1})'},
+             {'x': [(upper, f'L_leg/4*cos({t1})')], 'z': [(upper, f'L_leg/4*sin({t1})')]}),
+            (lower, {'x': f'({half}*sin({t1}) + L_leg/4*sin({t2}))',
+                     'z': f'(-{half}*cos({t1}) - L_leg/4*cos({t2}))'},
+             {'x': [(upper, f'{half}*cos({t1})'), (lower, f'L_leg/4*cos({t2})')],
+              'z': [(upper, f'{half}*sin({t1})'), (lower, f'L_leg/4*sin({t2})')]})):
+        centre = _point(g, f'{parts.joint}_centre', hip, rel, rates, ('z',))
+        # On a 1-junction of the centre's world vertical velocity (the 0-junction's outgoing
+        # bond), so the weight's power is -m g v_z.
+        g.add('1', f'{parts.joint}_centre_height')
+        g.connect(centre['z'], f'{parts.joint}_centre_height')
+        g.add('Se', f'{parts.joint}_weight', effort='-m_link*g', role='gravity')
+        g.connect(f'{parts.joint}_weight', f'{parts.joint}_centre_height')
+    return upper, lower
+
+
+def _add_held_suspension(g: BondGraph, leg: str, hip: tuple[str, str, str],
+                         suspension: tuple[str, str]) -> str:
+    """
+    Hold the hip's world height by the leg's suspension; return the friction's normal force.
+
+    The thesis' reading of the suspension (``quad3d_held``): a linear spring-damper between the
+    hip's vertical motion and the ground, acting at every instant (bilateral, deflection zero
+    at the starting pose), so the body rests on four springs whatever the legs' reach. The
+    spring is the suspension in series with the foot pad, as in the foot contact: what holds
+    the hip up is the leg standing on its pad. The stance foot's friction takes the spring's
+    compression force as its normal force; a swinging foot has none (the planar models' rule,
+    with the normal load from the 3D dynamics).
+    """
     spring, damping = suspension
+    stiffness = _series_stiffness(spring)
+    stance = g.add_input(f'stance_{leg}')
+    point = _point(g, f'{leg}_hip', hip, {'x': '0', 'z': '0'}, {}, ('z',))
+    g.add('1', f'{leg}_suspension_joint')
+    g.connect(point['z'], f'{leg}_suspension_joint')
+    g.add('C', f'{leg}_suspension', role='suspension_spring', k=stiffness)
+    g.add('R', f'{leg}_suspension_damper', role='suspension_damping', r=damping)
+    g.connect(f'{leg}_suspension_joint', f'{leg}_suspension')
+    g.connect(f'{leg}_suspension_joint', f'{leg}_suspension_damper')
+    return f'{stance}*max(0, -{stiffness}*q_{leg}_suspension)'
+
+
+def _series_stiffness(spring: str) -> str:
     # The thesis' suspension spring in series with the foot pad's contact compliance.
-    stiffness = f'({spring}*K_pad/({spring} + K_pad))'
+    return f'({spring}*K_pad/({spring} + K_pad))'
+
+
+def _add_foot_contact(g: BondGraph, leg: str, suspension: tuple[str, str], foot_z: str) -> str:
+    """Add the foot's penalty contact through the suspension; return its normal force."""
+    spring, damping = suspension
+    stiffness = _series_stiffness(spring)
     # The suspension's rest length shortens by the lift state: a signal state that follows
     # swing_lift while the leg swings and returns to zero in stance, with time constant
     # lift_time, so a touchdown loads the spring smoothly instead of with a step.
@@ -155,7 +219,7 @@ def add_spatial_leg(g: BondGraph, leg: str, group: str, hip: tuple[str, str, str
     lift_rate = f'(swing_lift*(1 - {stance}) - lift_{leg})/lift_time'
     g.add_state(f'lift_{leg}', lift_rate)
     g.add('1', f'{leg}_foot_contact')
-    g.connect(foot['z'], f'{leg}_foot_contact')
+    g.connect(foot_z, f'{leg}_foot_contact')
     # Spring and damper deflect with the foot's height plus the lift: a 0-junction adds the
     # lift's rate (a flow source, the suspension's actuator) to the foot's vertical velocity, so
     # the spring's state is the foot's height above the ground plus the lift.
@@ -180,23 +244,7 @@ def add_spatial_leg(g: BondGraph, leg: str, group: str, hip: tuple[str, str, str
     g.connect(f'{leg}_suspension_joint', f'{leg}_suspension')
     g.connect(f'{leg}_suspension_joint', f'{leg}_suspension_damper')
     s_h = f'min(max(-{height}, 0), pad_depth)'
-    normal = f'{stiffness}*(({s_h})**2/(2*pad_depth) + max(-{height} - pad_depth, 0))'
-    for axis, other in (('x', 'y'), ('y', 'x')):
-        other_speed = _world_speed(other, hip, leg, t1, t2)
-        g.add('R', f'{leg}_traction_{axis}', role='foot_friction',
-              effort_law=f'mu_f*{normal}*f/sqrt(f**2 + ({other_speed})**2 + v_reg**2)')
-        g.connect(foot[axis], f'{leg}_traction_{axis}')
-    for parts, rel, rates in (
-            (upper, {'x': f'L_leg/4*sin({t1})', 'z': f'-L_leg/4*cos({t1})'},
-             {'x': [(upper, f'L_leg/4*cos({t1})')], 'z': [(upper, f'L_leg/4*sin({t1})')]}),
-            (lower, {'x': f'({half}*sin({t1}) + L_leg/4*sin({t2}))',
-                     'z': f'(-{half}*cos({t1}) - L_leg/4*cos({t2}))'},
-             {'x': [(upper, f'{half}*cos({t1})'), (lower, f'L_leg/4*cos({t2})')],
-              'z': [(upper, f'{half}*sin({t1})'), (lower, f'L_leg/4*sin({t2})')]})):
-        centre = _point(g, f'{parts.joint}_centre', hip, rel, rates, ('z',))
-        g.add('Se', f'{parts.joint}_weight', effort='-m_link*g', role='gravity')
-        g.connect(f'{parts.joint}_weight', centre['z'])
-    return upper, lower
+    return f'{stiffness}*(({s_h})**2/(2*pad_depth) + max(-{height} - pad_depth, 0))'
 
 
 def _world_speed(axis: str, hip, leg: str, t1: str, t2: str) -> str:
@@ -226,8 +274,12 @@ QUAD3D_LEGS = {
 }
 
 
-def build_spatial(g: BondGraph) -> dict[str, list[JointParts]]:
-    """Add body and the four legs of ``quad3d`` to ``g``; return each leg's joint parts."""
+def build_spatial(g: BondGraph, held: bool = False) -> dict[str, list[JointParts]]:
+    """
+    Add body and the four legs of ``quad3d`` to ``g``; return each leg's joint parts.
+
+    :param held: the hips held by their suspensions (``quad3d_held``) instead of foot contact.
+    """
     add_rigid_body(g)
-    return {leg: list(add_spatial_leg(g, leg, group, hip, suspension))
+    return {leg: list(add_spatial_leg(g, leg, group, hip, suspension, held))
             for leg, (group, hip, suspension) in QUAD3D_LEGS.items()}

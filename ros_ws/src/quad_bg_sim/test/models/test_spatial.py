@@ -124,8 +124,9 @@ def test_standing_settles_where_the_suspension_stiffnesses_put_it(standing):
     d_front, d_rear = _compression(p, 'K_f1', n_front), _compression(p, 'K_r1', n_rear)
     idx = {n: i for i, n in enumerate(plant.equations.states)}
     deflection = {leg: -plant.y[idx[f'q_{leg}_suspension']] for leg in model.legs}
-    assert deflection['rear_left'] == pytest.approx(d_rear, rel=0.02)
-    assert deflection['front_left'] == pytest.approx(d_front, rel=0.02)
+    # Within the settling of the lightly damped rear suspension (zeta 0.02) after 3 s.
+    assert deflection['rear_left'] == pytest.approx(d_rear, rel=5e-3)
+    assert deflection['front_left'] == pytest.approx(d_front, rel=5e-3)
     pose = plant.pose()
     pitch = 2 * np.arcsin(pose[5])
     # The rear sinks by d_rear, the front by d_front: the nose rises by their difference.
@@ -295,3 +296,72 @@ def test_amble_leaves_the_centre_of_mass_outside_when_a_rear_leg_swings():
     assert set(worst) == set(model.legs)
     assert worst['front_left'] > 0.02 and worst['front_right'] > 0.02
     assert worst['rear_left'] < -0.02 and worst['rear_right'] < -0.02
+
+
+# -- quad3d_held: the hips held by their suspensions (the thesis' reading) ---------------------
+def _walk_held(gait: str, seconds: float):
+    model = build_model('quad3d_held')
+    controller = make_controller(model, resolve_gait(model, gait))
+    plant = Plant(model, step=1e-3,
+                  initial_angles=controller.gait.reference(0.0, model.joints)[0])
+    attitude, residual, start = [], 0.0, plant.pose()[:3].copy()
+    for k in range(int(round(seconds / 2e-3))):
+        _, currents = controller.command(round(k * 2e-3, 9), plant.joint_positions(),
+                                         plant.joint_velocities())
+        plant.set_currents(currents)
+        plant.step(2)
+        qw, qx, qy, qz = plant.pose()[3:]
+        attitude.append((np.arctan2(2 * (qw * qx + qy * qz), 1 - 2 * (qx * qx + qy * qy)),
+                         np.arcsin(np.clip(2 * (qw * qy - qz * qx), -1.0, 1.0)),
+                         np.arctan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))))
+        residual = max(residual, plant.power_balance_residual())
+    return plant, start, np.abs(np.array(attitude)).max(axis=0), residual
+
+
+def test_held_hips_rest_on_the_suspensions_at_the_static_deflection():
+    # Standing, each hip sinks until its suspension carries its share: total spring force =
+    # total weight, and the springs' moments about the centre of mass balance.
+    model = build_model('quad3d_held')
+    p = model.parameters
+    plant = Plant(model, step=1e-3, initial_angles=[0.1047] * len(model.joints))
+    servo = load_servo('quad3d_held', model.joints)
+    hold = np.full(len(model.joints), 0.1047)
+    zero = np.zeros(len(model.joints))
+    for _ in range(1500):
+        plant.set_currents(servo.currents(plant.joint_positions(), plant.joint_velocities(),
+                                          hold, zero, zero))
+        plant.step(2)
+    idx = {n: i for i, n in enumerate(plant.equations.states)}
+    springs = {leg: (p['K_f1'] if leg.startswith('front') else p['K_r1']) for leg in model.legs}
+    forces = {leg: -k * p['K_pad'] / (k + p['K_pad']) * plant.y[idx[f'q_{leg}_suspension']]
+              for leg, k in springs.items()}
+    weight = (p['M_b'] + 8 * p['m_link']) * p['g']
+    assert sum(forces.values()) == pytest.approx(weight, rel=2e-3)
+    assert all(f > 0 for f in forces.values())
+    moment_y = sum(f * model.hips[leg][0] for leg, f in forces.items())
+    assert abs(moment_y) < 0.01 * weight * p['l1']     # links' weights ahead of the hips
+
+
+@pytest.mark.parametrize('gait', ['trot', 'pace', 'bound'])
+def test_held_model_walks_forward_with_small_attitude(gait):
+    plant, start, (roll, pitch, yaw), residual = _walk_held(gait, 4.0)
+    assert np.isfinite(plant.y).all()
+    assert plant.pose()[0] - start[0] > 0.5, 'the gait carries the body forward'
+    # The body rests on its four suspensions: it neither rolls nor pitches by more than a
+    # hundredth of a radian (measured over 10 s: 0.004 and 0.007 rad at most).
+    assert roll < 0.01 and pitch < 0.01
+    assert residual < 1e-9
+    if gait == 'bound':
+        # Left and right legs move together: the run is mirror-symmetric, no yaw at all.
+        assert yaw < 1e-6 and abs(plant.pose()[1] - start[1]) < 1e-5
+    elif gait == 'trot':
+        # Diagonals with front and rear loads that differ (K_f1 is not K_r1): a slow turn,
+        # 0.12 rad in 10 s.
+        assert yaw < 0.1
+
+
+def test_held_amble_is_statically_stable_and_barely_moves():
+    plant, start, (roll, pitch, yaw), residual = _walk_held('amble', 4.0)
+    assert roll < 0.005 and pitch < 0.005 and yaw < 0.005
+    assert abs(plant.pose()[0] - start[0]) < 0.05
+    assert residual < 1e-9
