@@ -14,8 +14,10 @@ Equal accuracy: the cheapest of our (method, step) pairs whose joint error stays
 same grid, and on the 2 ms grid (Radau's cheapest: one restart per control period). Cost is the
 time inside ``Plant.step`` (median of repeats); the ratio is Radau's over ours.
 
-``RunConfig`` cannot pass solver options (``Plant`` takes ``solver_options``, the runner does
-not forward them), so every run here goes through bench.worker.
+Every run goes through bench.worker (the runner's loop, and the trajectory file compared
+here). Our Rosenbrock methods step on the model's C kernel (the default); the reference
+methods are scipy's, calling the generated Python programs: the ratio compares the two as a
+user runs them.
 """
 
 import os

@@ -29,6 +29,8 @@ from bench.common import log, pinned, run_json
 CHAIN = (1, 2, 4, 8, 16, 32, 64)
 QUICK_CHAIN = (1, 2, 4, 8, 16)
 MODELS = ('leg', 'biped_single', 'biped', 'quad', 'quad3d')
+# The figures whose growth with the number of states is fitted.
+FITTED = ('derive_s', 'generate_s', 'c_build_s', 'step_s', 'c_step_s', 'bonds_s', 'c_bonds_s')
 LEG_PARAMETERS = {'R_sh': 0.1, 'R_m': 0.1, 'I_m': 1.0, 'I_w': 5.0, 'K_1': 10.0, 'mu': 0.7,
                   'b': 1.0e7}
 
@@ -50,24 +52,57 @@ def chain(n: int):
     return g
 
 
+def _median_batch(fn, steps: int, batches: int = 5, before=None) -> float:
+    """Median over ``batches`` of the time per call of ``fn`` in a batch of ``steps`` calls."""
+    times = []
+    for _ in range(batches):
+        if before is not None:
+            before()
+        s = time.perf_counter()
+        for _ in range(steps):
+            fn()
+        times.append((time.perf_counter() - s) / steps)
+    return sorted(times)[len(times) // 2]
+
+
 def measure(graph, steps: int = 200, model=None) -> dict:
     """
-    Derive, generate and step ``graph`` in this process (cache disabled).
+    Derive, generate, compile and step ``graph`` in this process, on both kernels.
+
+    The code cache is a fresh temporary folder: the programs are generated (the cache is
+    empty), then the C library is built into it (``c_build_s``: translation and ``cc``, the
+    time of a kernel built from cached programs less that of loading it once built).
 
     :param model: the thesis model the graph is of: its plant's initial state and inputs
         (standing, motors off) are stepped instead of constant currents from rest.
     """
+    import shutil
+    import tempfile
+    cache = tempfile.mkdtemp(prefix='bench-growth-')
+    os.environ['QUAD_BG_SIM_CACHE'] = cache
+    try:
+        return _measure(graph, steps, model)
+    finally:
+        shutil.rmtree(cache, ignore_errors=True)
+
+
+def _measure(graph, steps: int, model) -> dict:
     import numpy as np
 
     from quad_bg_sim.bondgraph import codegen
     from quad_bg_sim.bondgraph.equations import derive
-    from quad_bg_sim.bondgraph.integrate import make_solver
-    os.environ['QUAD_BG_SIM_CACHE'] = ''
+    from quad_bg_sim.bondgraph.integrate import make_solver, METHODS
+    from quad_bg_sim.bondgraph.native import NativeRosenbrock
     t0 = time.perf_counter()
     eqs = derive(graph)
     t1 = time.perf_counter()
-    code = codegen.compile_equations(eqs)
+    code = codegen.compile_equations(eqs, native=False)
     t2 = time.perf_counter()
+    built = codegen.compile_equations(eqs, native=True)
+    t3 = time.perf_counter()
+    loaded = codegen.compile_equations(eqs, native=True)
+    t4 = time.perf_counter()
+    kernel = loaded.native if built.native is not None else None
     P = np.array([graph.parameters[p] for p in eqs.parameters])
     u = np.zeros(len(eqs.inputs))
     for i, name in enumerate(eqs.inputs):
@@ -78,34 +113,34 @@ def measure(graph, steps: int = 200, model=None) -> dict:
     y0 = np.array(eqs.initial, dtype=float)
     if model is not None:
         from quad_bg_sim.plant import Plant
-        plant = Plant(model, initial_angles=[0.1047] * len(model.joints))
+        plant = Plant(model, initial_angles=[0.1047] * len(model.joints), native=False)
         y0, u = plant.y.copy(), plant.u.copy()
     solver = make_solver('ros2', lambda t, y: code.rhs(t, y, u, P),
                          lambda t, y: code.jac(t, y, u, P), 0.0, y0, 1e-3, autonomous=True)
-    batches = []
-    for _ in range(5):
-        # Each batch restarts from the initial state: a step costs the same wherever it is,
-        # and an unactuated model would otherwise drift (or fall) out of its valid range.
-        solver.reset(0.0, y0)
-        s = time.perf_counter()
-        for _ in range(steps):
-            solver.step()
-        batches.append((time.perf_counter() - s) / steps)
+    # Each batch restarts from the initial state: a step costs the same wherever it is, and
+    # an unactuated model would otherwise drift (or fall) out of its valid range.
+    step_s = _median_batch(solver.step, steps, before=lambda: solver.reset(0.0, y0))
     y = solver.y
-    bond_batches = []
-    for _ in range(5):
-        s = time.perf_counter()
-        for _ in range(steps):
-            code.bonds(0.0, y, u, P)
-        bond_batches.append((time.perf_counter() - s) / steps)
+    bonds_s = _median_batch(lambda: code.bonds(0.0, y, u, P), steps)
     jac = code.jac(0.0, y, u, P)
     lines = sum(src.count('\n') for src in code.sources.values())
-    return {'n_states': len(eqs.states), 'n_bonds': len(graph.bonds),
-            'n_elements': len(graph.elements), 'jacobian_nonzeros': int(np.count_nonzero(jac)),
-            'generated_lines': lines, 'derive_s': t1 - t0, 'generate_s': t2 - t1,
-            'step_s': sorted(batches)[len(batches) // 2],
-            'bonds_s': sorted(bond_batches)[len(bond_batches) // 2],
-            'finite': bool(np.isfinite(y).all())}
+    out = {'n_states': len(eqs.states), 'n_bonds': len(graph.bonds),
+           'n_elements': len(graph.elements), 'jacobian_nonzeros': int(np.count_nonzero(jac)),
+           'generated_lines': lines, 'derive_s': t1 - t0, 'generate_s': t2 - t1,
+           'step_s': step_s, 'bonds_s': bonds_s, 'finite': bool(np.isfinite(y).all()),
+           'kernel': 'python' if kernel is None else 'c', 'c_build_s': None,
+           'c_load_s': None, 'c_step_s': None, 'c_bonds_s': None, 'c_finite': None}
+    if kernel is None:
+        return out
+    bound = kernel.bind(np.ascontiguousarray(u, dtype=float), np.ascontiguousarray(P))
+    native = NativeRosenbrock(bound, METHODS['ros2'].tableau, 'ros2', 0.0, y0, 1e-3)
+    out['c_step_s'] = _median_batch(native.step, steps, before=lambda: native.reset(0.0, y0))
+    y = native.y
+    out['c_bonds_s'] = _median_batch(lambda: bound.bonds(0.0, y), steps)
+    out['c_finite'] = bool(np.isfinite(y).all())
+    out['c_load_s'] = t4 - t3
+    out['c_build_s'] = max((t3 - t2) - (t4 - t3), 0.0)
+    return out
 
 
 def fit_exponent(xs: list[float], ys: list[float]) -> float | None:
@@ -136,12 +171,11 @@ def run(quick: bool = False, repeats: int | None = None) -> dict:
         chains.append({'links': n, **_child('--chain', str(n))})
     good = [c for c in chains if not c.get('error')]
     xs = [c['n_states'] for c in good]
-    exponents = {key: fit_exponent(xs, [c[key] for c in good])
-                 for key in ('derive_s', 'generate_s', 'step_s', 'bonds_s')}
+    exponents = {key: fit_exponent(xs, [c.get(key) for c in good]) for key in FITTED}
     # The large sizes show the asymptote; the small ones are dominated by fixed costs.
     big = [c for c in good if c['links'] >= 8]
-    exponents_large = {key: fit_exponent([c['n_states'] for c in big], [c[key] for c in big])
-                       for key in ('derive_s', 'generate_s', 'step_s', 'bonds_s')}
+    exponents_large = {key: fit_exponent([c['n_states'] for c in big], [c.get(key) for c in big])
+                       for key in FITTED}
     return {'models': models, 'chain': chains, 'exponents': exponents,
             'exponents_from_8_links': exponents_large}
 

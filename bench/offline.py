@@ -7,12 +7,17 @@ Three figures per run, from the outside in:
   generated code, the run, the metrics), measured by the parent with ``wait4``;
 * loop: ``RunRecord.meta['wall_s']`` as ``simulate --json`` prints it (the control loop: servo,
   gait, record sampling and the plant);
-* step: the time inside ``Plant.step`` alone (bench.worker, the runner's loop line for line).
+* step: the time inside ``Plant.step`` alone (bench.worker, the runner's loop line for line),
+  with the controller's and the record's time beside it.
+
+Every run uses the default kernel (C where it could be built; the worker reports which). For
+the cases of ``PYTHON_CASES`` the worker also runs on the generated Python programs
+(``--python``), interleaved with the C runs, for the C/Python ratio of the loop and the step.
 
 Start-up is end to end minus loop, cold (``QUAD_BG_SIM_CACHE=''``: equations derived and code
 generated in the process) and warm (the on-disk cache filled by a discarded first run).
-quad3d runs standing (constant reference, as test_spatial.py) since ``simulate`` has no such
-gait; its walking gaits are tried once and their failure recorded.
+quad3d also runs standing (constant reference, as test_spatial.py: ``simulate`` has no such
+gait); its pace runs and tips the body over, quad3d_held walks.
 """
 
 import sys
@@ -21,12 +26,17 @@ from typing import Any
 from bench.common import (display, log, median, pinned, run_process, SIMULATE, spread)
 
 CASES = (('leg', 'swing'), ('biped_single', 'walk'), ('biped', 'walk'), ('quad', 'trot'),
-         ('quad', 'pace'), ('quad', 'bound'), ('quad', 'amble'), ('quad3d', 'stand'))
-# Expected to fail today (MODEL.md §10's 1e10 N/m front suspension): tried once, error kept.
-FAILING = (('quad3d', 'trot'),)
-COLD_MODELS = ('leg', 'biped_single', 'biped', 'quad', 'quad3d')
+         ('quad', 'pace'), ('quad', 'bound'), ('quad', 'amble'), ('quad3d', 'stand'),
+         ('quad3d', 'pace'), ('quad3d_held', 'trot'), ('quad3d_held', 'pace'),
+         ('quad3d_held', 'bound'), ('quad3d_held', 'amble'))
+# Tried once, their error kept (none today: quad3d's gaits run, and tip it over).
+FAILING: tuple[tuple[str, str], ...] = ()
+COLD_MODELS = ('leg', 'biped_single', 'biped', 'quad', 'quad3d', 'quad3d_held')
 PROFILED = (('quad', 'trot'), ('quad3d', 'stand'))
-TARGETS = {('quad', 'trot'): 200.0, ('quad3d', 'stand'): 50.0}
+# Also measured on the Python programs (bench.worker --python).
+PYTHON_CASES = (('leg', 'swing'), ('quad', 'trot'), ('quad3d_held', 'trot'))
+# The 3D target is taken on the 3D model that walks (docs/model.md section 9).
+TARGETS = {('quad', 'trot'): 200.0, ('quad3d_held', 'trot'): 50.0}
 
 
 def _e2e_command(model: str, gait: str, duration: float) -> list[str]:
@@ -37,9 +47,9 @@ def _e2e_command(model: str, gait: str, duration: float) -> list[str]:
                    f'{duration:g}', '--json', '--quiet'])
 
 
-def _worker_command(model: str, gait: str, duration: float) -> list[str]:
+def _worker_command(model: str, gait: str, duration: float, python: bool = False) -> list[str]:
     return pinned([sys.executable, '-m', 'bench.worker', '--model', model, '--gait', gait,
-                   '--duration', f'{duration:g}'])
+                   '--duration', f'{duration:g}'] + (['--python'] if python else []))
 
 
 def _loop_seconds(result: dict) -> float:
@@ -62,8 +72,9 @@ def _e2e(model: str, gait: str, duration: float, env: dict | None = None) -> dic
     return out
 
 
-def _worker(model: str, gait: str, duration: float, env: dict | None = None) -> dict:
-    cmd = _worker_command(model, gait, duration)
+def _worker(model: str, gait: str, duration: float, env: dict | None = None,
+            python: bool = False) -> dict:
+    cmd = _worker_command(model, gait, duration, python)
     proc = run_process(cmd, env=env)
     if proc.returncode != 0:
         return {'command': display(cmd, env), 'error': proc.error_line()}
@@ -79,6 +90,22 @@ def _summary(samples: list[dict], key: str) -> dict:
     return {'median': median(values), 'min': lo, 'max': hi, 'n': len(values)}
 
 
+def _python_comparison(case: dict, runs: list[dict], duration: float) -> dict:
+    """Summarise the Python programs' runs beside the C kernel's (worker against worker)."""
+    good = [w for w in runs if not w.get('error')]
+    out: dict[str, Any] = {
+        'worker': runs, 'kernel': sorted({w['kernel'] for w in good if w.get('kernel')}),
+        'loop_s': _summary(runs, 'loop_s'), 'step_s': _summary(runs, 'step_s'),
+        'control_s': _summary(runs, 'control_s'), 'record_s': _summary(runs, 'record_s'),
+        'errors': sorted({w['error'] for w in runs if w.get('error')})}
+    for name, key, c_key in (('loop', 'loop_s', 'worker_loop_s'), ('step', 'step_s', 'step_s')):
+        t, c = out[key]['median'], case[c_key]['median']
+        out[f'rtf_{name}'] = duration / t if t == t and t > 0 else None
+        # Python time / C time: how many times faster the default kernel runs.
+        out[f'speedup_{name}'] = t / c if t == t and c == c and c > 0 else None
+    return out
+
+
 def run(quick: bool = False, repeats: int | None = None) -> dict:
     """Measure every case; return the raw samples and their medians."""
     duration = 2.0 if quick else 10.0
@@ -90,10 +117,12 @@ def run(quick: bool = False, repeats: int | None = None) -> dict:
         if model not in warmed:
             _e2e(model, gait, duration)   # fills the code cache; not counted
             warmed.add(model)
-        e2e, inner = [], []
+        e2e, inner, python = [], [], []
         for _ in range(repeats):
             e2e.append(_e2e(model, gait, duration))
             inner.append(_worker(model, gait, duration))
+            if (model, gait) in PYTHON_CASES:
+                python.append(_worker(model, gait, duration, python=True))
         good = [w for w in inner if not w.get('error')]
         n_states = good[0]['n_states'] if good else None
         case = {
@@ -103,8 +132,12 @@ def run(quick: bool = False, repeats: int | None = None) -> dict:
             'startup_warm_s': _summary(e2e, 'startup_s'),
             'max_rss_mb': _summary(e2e, 'max_rss_mb'),
             'step_s': _summary(inner, 'step_s'), 'worker_loop_s': _summary(inner, 'loop_s'),
+            'control_s': _summary(inner, 'control_s'), 'record_s': _summary(inner, 'record_s'),
+            'kernel': sorted({w['kernel'] for w in good if w.get('kernel')}),
             'errors': sorted({s['error'] for s in e2e + inner if s.get('error')}),
         }
+        if python:
+            case['python'] = _python_comparison(case, python, duration)
         for name, key in (('rtf_e2e', 'e2e_wall_s'), ('rtf_loop', 'loop_s'),
                           ('rtf_step', 'step_s')):
             t = case[key]['median']

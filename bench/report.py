@@ -114,18 +114,24 @@ def offline_section(res: dict | None) -> str:
         "runner's loop line for line). RTF = simulated s / wall s. Peak memory is the "
         "process's maximum resident set (`wait4`). quad3d runs standing on a constant "
         'reference (the pose of test_spatial.py) through `bench.worker`, since `simulate` has '
-        'no such gait.\n')
+        'no such gait. *Kernel* is what the plant stepped on: `c`, the model’s C kernel '
+        '(quad_bg_sim.bondgraph.native, the default), or `python`, the generated Python '
+        'programs (where no kernel could be built). A run that failed shows its error and '
+        'counts in no figure.\n')
     rows = []
     for c in res['cases']:
         loop = c['loop_s']
-        rows.append([c['model'], c['gait'], _f(c['n_states']), _f(c['rtf_e2e']),
+        rows.append([c['model'], c['gait'], _f(c['n_states']), ', '.join(c.get('kernel') or [])
+                     or '–', _f(c['rtf_e2e']),
                      f'{_f(c["rtf_loop"])} [{_f(c["duration_s"] / loop["max"])}–'
                      f'{_f(c["duration_s"] / loop["min"])}]' if loop['n'] else '–',
                      _f(c['rtf_step']), _f(_med(c, 'startup_warm_s')),
                      _f(_med(c, 'max_rss_mb')),
                      '; '.join(c['errors']) if c['errors'] else ''])
-    out.append(_table(['model', 'gait', 'states', 'RTF end to end', 'RTF loop', 'RTF step',
-                       'start-up, warm [s]', 'peak RSS [MB]', 'errors'], rows))
+    out.append(_table(['model', 'gait', 'states', 'kernel', 'RTF end to end', 'RTF loop',
+                       'RTF step', 'start-up, warm [s]', 'peak RSS [MB]', 'errors'], rows))
+    out.append(kernel_comparison(res))
+    out.append(loop_breakdown(res))
     out.append('\nCommands (end to end; the step figure is the same with '
                '`python -m bench.worker`):\n')
     out.append('```')
@@ -148,11 +154,12 @@ def offline_section(res: dict | None) -> str:
     if res.get('cold'):
         out.append('### Start-up, cold and warm\n')
         out.append(
-            'Cold: `QUAD_BG_SIM_CACHE=` (no cache: equations derived and code generated in the '
-            'process); warm: the cache filled by an earlier run. Start-up = end to end − loop '
-            '(1 s runs). The phases come from `bench.worker`: *import* (numpy, scipy, sympy, '
-            'the packages), *set-up* (model, `derive`, code generation or cache load, '
-            'compilation, plant).\n')
+            'Cold: `QUAD_BG_SIM_CACHE=` (no cache: equations derived, code generated and the C '
+            'kernel built in the process); warm: the cache filled by an earlier run. '
+            'Start-up = end to end − loop (1 s runs). The phases come from `bench.worker`: '
+            '*import* (numpy, scipy, sympy, the packages), *set-up* (model, `derive` where '
+            'the cache misses, code generation or cache load, compilation, the C kernel built '
+            'or loaded, plant).\n')
         rows = []
         for c in res['cold']:
             rows.append([c['model'], _f(_med(c, 'startup_cold_s')),
@@ -167,12 +174,184 @@ def offline_section(res: dict | None) -> str:
         derive = {m['model']: m.get('derive_s') for m in (growth or {}).get('models', [])}
         if derive:
             out.append(
-                'The warm set-up is still mostly `derive` (sympy), which the cache does not '
-                'cover: derive takes ' + ', '.join(
+                'For comparison, `derive` alone takes ' + ', '.join(
                     f'{m} {_f(v)} s' for m, v in derive.items() if v is not None)
-                + ' (section 5). The cache holds the generated code only.\n')
+                + ' (section 5): ' + (
+                    'the warm set-up is shorter than that, so a warm start does not derive.'
+                    if _warm_skips_derive(res, growth) else
+                    'the warm set-up is mostly that (the cache holds the generated code only).')
+                + '\n')
     out.append(profile_section(res))
     return '\n'.join(out)
+
+
+def _period(case: dict) -> float:
+    """Return the control period [s] of a case's worker runs (2 ms unless they say)."""
+    for w in case.get('worker') or []:
+        if w.get('control_period_s'):
+            return float(w['control_period_s'])
+    return 2e-3
+
+
+def _us_per_period(case: dict, entry: dict, key: str) -> float | None:
+    """Return the median of ``entry[key]`` [s per run] per control period, in µs."""
+    t = _med(entry, key)
+    if t is None or t != t or not case.get('duration_s'):
+        return None
+    return t / (case['duration_s'] / _period(case)) * 1e6
+
+
+def kernel_comparison(res: dict) -> str:
+    """Render the C kernel against the Python programs, worker against worker."""
+    rows = []
+    for c in res.get('cases', []):
+        py = c.get('python')
+        if not py:
+            continue
+        d = c['duration_s']
+        c_loop = _med(c, 'worker_loop_s')
+        rows.append([c['model'], c['gait'], _f(c['n_states']),
+                     _f(d / c_loop if c_loop else None), _f(py.get('rtf_loop')),
+                     f'**{_f(py.get("speedup_loop"))}×**', _f(c['rtf_step']),
+                     _f(py.get('rtf_step')), f'**{_f(py.get("speedup_step"))}×**',
+                     '; '.join(py.get('errors') or [])])
+    if not rows:
+        return ''
+    first = next(c for c in res['cases'] if c.get('python'))
+    cmd = (first['python'].get('worker') or [{}])[0].get('command', '')
+    return ('\n**C kernel against the Python programs.** The same `bench.worker` loop on the '
+            'default kernel and with `--python` (`Plant(native=False)`: the generated Python '
+            'programs, LAPACK’s LU), runs interleaved in one session, median of '
+            f'{res["repeats"]}; speed-up = Python time / C time. e.g. `{cmd}`\n\n'
+            + _table(['model', 'gait', 'states', 'RTF loop, C', 'RTF loop, Python',
+                      'loop speed-up', 'RTF step, C', 'RTF step, Python', 'step speed-up',
+                      'errors (Python)'], rows))
+
+
+def loop_breakdown(res: dict) -> str:
+    """Render where the loop's time goes per control period, unprofiled (bench.worker)."""
+    rows = []
+    for c in res.get('cases', []):
+        entries = [('c' if c.get('kernel') == ['c'] else ', '.join(c.get('kernel') or ['–']),
+                    c, 'worker_loop_s')]
+        if c.get('python'):
+            entries.append(('python', c['python'], 'loop_s'))
+        for kernel, e, loop_key in entries:
+            loop = _us_per_period(c, e, loop_key)
+            if loop is None:
+                continue
+            parts = [_us_per_period(c, e, k) for k in ('step_s', 'control_s', 'record_s')]
+            if any(v is None for v in parts):
+                continue
+            rest = loop - sum(parts)
+
+            def cell(v: float) -> str:
+                return f'{_f(v)} ({100 * v / loop:.0f} %)'
+            rows.append([f'{c["model"]} {c["gait"]}', kernel, _f(loop)]
+                        + [cell(v) for v in parts + [rest]])
+    if not rows:
+        return ''
+    return ('\n**Where the loop’s time goes, unprofiled** (`bench.worker`: clock reads around '
+            'each part of the runner’s loop, medians per control period of '
+            f'{_f(_period(res["cases"][0]) * 1e3)} ms; RTF = control period / loop time):\n\n'
+            + _table(['case', 'kernel', 'loop [µs]', 'Plant.step [µs]',
+                      'controller: gait and servo [µs]', 'record sampling [µs]',
+                      'rest of the loop [µs]'], rows))
+
+
+def _warm_skips_derive(off: dict, growth: dict | None) -> bool:
+    """Return whether the quad's warm set-up is well under its derive time (no derive)."""
+    derive = {m['model']: m.get('derive_s') for m in (growth or {}).get('models', [])}
+    cold = {c['model']: c for c in off.get('cold', [])}
+    for model in ('quad', 'leg'):
+        if derive.get(model) and model in cold:
+            warm = _med(cold[model], 'setup_warm_s')
+            return warm is not None and warm == warm and warm < 0.5 * derive[model]
+    return False
+
+
+# Rows of the profile table: label, part key (a row shows when its part was seen).
+_PROFILE_ROWS = (
+    ('Plant.step', 'plant_step'),
+    ('  integrator step (FixedStepSolver.step)', 'solver_step'),
+    ('    the C step (BoundKernel.rosenbrock: one ctypes call)', 'native_rosenbrock'),
+    ('    generated rhs (Python)', 'rhs'),
+    ('    Jacobian (codegen.jac: values, dense scatter; Python)', 'jac_scatter'),
+    ('      generated Jacobian values', 'jac_values'),
+    ('  group powers after each step', 'group_powers_in_step'),
+    ('  contact update', 'contact_update'),
+    ('group powers, every caller (BoundKernel.group_powers)', 'native_group_powers'),
+    ('group powers, every caller (Derived.powers; Python)', 'powers'),
+    ('generated bonds, every e and f (Python)', 'bonds'),
+    ('record sampling (RunRecord.sample)', 'record_sample'),
+    ('  power-balance residual', 'power_balance_residual'),
+    ('  traction (bond values)', 'traction'),
+    ('controller (gait schedule, then servo)', 'controller'),
+    ('  gait reference', 'gait_reference'),
+    ('  servo currents', 'servo_currents'),
+)
+
+# Rows of the per-call table: label, Python key, C key.
+_PRIMITIVE_ROWS = (
+    ('rhs (C: NativeKernel.rhs, its argument conversion included)', 'rhs_us', 'rhs_us'),
+    ('Jacobian, dense (C: NativeKernel.jac, the same)', 'jac_us', 'jac_us'),
+    ('all bonds (C: NativeKernel, fresh arrays / BoundKernel, what a plant calls)',
+     'bonds_us', ('bonds_us', 'bound_bonds_us')),
+    ('group powers (Derived.powers / BoundKernel.group_powers)', 'powers_us',
+     'group_powers_us'),
+    ('stored energy', 'energy_us', 'energy_us'),
+    ('LU factorisation (LAPACK getrf; C: inside the step)', 'getrf_us', None),
+    ('LU solve (LAPACK getrs; C: inside the step)', 'getrs_us', None),
+    ('whole ros2 step (RosenbrockSolver / NativeRosenbrock)', 'solver_step_us',
+     'solver_step_us'),
+    ('whole `Plant.step` (one physics step)', 'plant_step_us', 'plant_step_us'),
+)
+
+
+def _primitive_kernels(prim: dict) -> tuple[dict, dict | None]:
+    """Return (Python figures, C figures or None) of a profile's primitives (old files: flat)."""
+    if 'python' in prim:
+        return prim['python'] or {}, prim.get('c')
+    return prim, None
+
+
+def _num(value: Any) -> float | None:
+    return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) \
+        else None
+
+
+def _cell(value: Any) -> str:
+    """Format a figure; a failure (its error line) as a short note."""
+    if isinstance(value, str):
+        return f'failed: {value.split(":")[0]}'
+    return _f(value)
+
+
+def primitives_table(prim: dict) -> str:
+    """Render the per-call cost of both kernels' primitives."""
+    py, c = _primitive_kernels(prim)
+    rows = []
+    for label, py_key, c_key in _PRIMITIVE_ROWS:
+        pv = py.get(py_key)
+        if isinstance(c_key, tuple):
+            cv = [(c or {}).get(k) for k in c_key]
+            c_cell = ' / '.join(_cell(v) for v in cv)
+            c_ref = _num(cv[-1])
+        else:
+            cv = (c or {}).get(c_key) if c_key else None
+            c_cell = _cell(cv) if c_key else '–'
+            c_ref = _num(cv)
+        p_ref = _num(pv)
+        ratio = _f(p_ref / c_ref) + '×' if p_ref and c_ref else '–'
+        rows.append([label, _cell(pv), c_cell, ratio])
+    head = (f'\nPer call, unprofiled ({prim["n_states"]} states, {prim["n_bonds"]} bonds, '
+            f'{prim["jacobian_nonzeros"]} Jacobian non-zeros of {prim["n_states"] ** 2}; best '
+            'of 5 timeit runs, the steps best of 5 batches of 100 from the initial state, motors '
+            'off)' + ('' if c else '; no C kernel was built') + ':\n\n')
+    errors = sorted({v for k in (py, c or {}) for v in k.values()
+                     if isinstance(v, str) and ':' in v})
+    notes = ''.join(f'\nFailed: `{e[:200]}`\n' for e in errors)
+    return head + _table(['primitive', 'Python [µs]', 'C [µs]', 'Python / C'], rows) + notes
 
 
 def profile_section(res: dict) -> str:
@@ -185,35 +364,23 @@ def profile_section(res: dict) -> str:
         parts = p['parts']
         loop = p['loop_total_s']
         prim = p.get('primitives', {})
+        kernel = run.get('kernel', 'python')
+        failed = (f' The run failed at {_f(run.get("simulated_s"))} s: `{run["error"]}`; the '
+                  'shares are of the part it ran.' if run.get('error') else '')
         out.append(f'**{p["model"]} {p["gait"]}** — `{p["command"]}` (cProfile of the loop '
-                   f'over {_f(run["duration_s"])} s; the profiler roughly doubles the times, '
-                   'the shares stand):\n')
+                   f'over {_f(run["duration_s"])} s on the {kernel} kernel; the profiler '
+                   'inflates Python calls far more than the C calls, so the Python parts’ '
+                   f'shares are high; the unprofiled split is in the table above).{failed}\n')
 
         def share(name: str) -> str:
             v = parts.get(name, {}).get('cumulative_s')
             return '–' if v is None or not loop else f'{100 * v / loop:.0f} %'
 
-        rows = [[name, share(key), _f(parts.get(key, {}).get('calls'))] for name, key in (
-            ('Plant.step', 'plant_step'), ('  integrator step (ros2)', 'solver_step'),
-            ('    generated rhs', 'rhs'),
-            ('    Jacobian (codegen.jac: values, dense scatter)', 'jac_scatter'),
-            ('      generated Jacobian values', 'jac_values'),
-            ('  contact update', 'contact_update'),
-            ('group powers (Derived.powers; from Plant.step and the record)', 'powers'),
-            ('generated bonds, every e and f (powers, traction, bond values)', 'bonds'),
-            ('record sampling (RunRecord.sample)', 'record_sample'),
-            ('servo currents', 'servo_currents'), ('gait reference', 'gait_reference'))]
+        rows = [[name, share(key), _f(parts[key].get('calls'))]
+                for name, key in _PROFILE_ROWS if key in parts]
         out.append(_table(['part of the loop', 'share of loop time', 'calls'], rows))
         if prim:
-            out.append(
-                f'\nPer call, unprofiled ({prim["n_states"]} states, {prim["n_bonds"]} bonds, '
-                f'{prim["jacobian_nonzeros"]} Jacobian non-zeros of '
-                f'{prim["n_states"] ** 2}): rhs {_f(prim["rhs_us"])} µs, Jacobian '
-                f'{_f(prim["jac_us"])} µs, all bonds {_f(prim["bonds_us"])} µs, group powers '
-                f'{_f(prim["powers_us"])} µs, LU factorisation {_f(prim["getrf_us"])} µs, '
-                f'LU solve {_f(prim["getrs_us"])} µs; a whole ros2 step '
-                f'{_f(prim["solver_step_us"])} µs, a whole `Plant.step` '
-                f'{_f(prim["plant_step_us"])} µs.\n')
+            out.append(primitives_table(prim))
         top = p.get('top', [])[:8]
         if top:
             out.append(_table(['function (own time)', 'calls', 'own [s]', 'share'],
@@ -238,9 +405,9 @@ def accuracy_section(res: dict | None) -> str:
         f'{_f(res["reference_tol"])}), restarted at every physics step on the same grid '
         "(quad_bg_sim's `radau` method), so contact instants and input holds are the same and "
         'the difference is the integrator’s. Errors: the largest joint-angle difference over '
-        'the control instants, and the largest body (x, y) difference. `RunConfig` has no '
-        'solver options (Plant takes `solver_options`, the runner does not forward them): '
-        'these runs go through `bench.worker --rtol/--atol`.\n')
+        'the control instants, and the largest body (x, y) difference. The runs go through '
+        '`bench.worker` (`--rtol/--atol` for Radau); ours step on the C kernel (the default), '
+        'Radau is scipy’s, calling the generated Python programs.\n')
     for c in res['cases']:
         out.append(f'### {c["model"]} {c["gait"]}, {_f(c["duration_s"])} s\n')
         walking = any(r.get('body_max_m') is not None for r in c['rows'])
@@ -446,31 +613,44 @@ def growth_section(res: dict | None) -> str:
         return '\n'.join(out) + f'Suite failed:\n\n```\n{res["error"]}\n```\n'
     out.append(_meta(res) + '\n')
     out.append(
-        'Each size in its own pinned process, code cache disabled: *derive* (causality and '
-        'state equations), *generate* (rate, Jacobian, bond and energy programs and their '
-        'compilation), *step* (one ros2 step at 1 ms: Jacobian, LU, two rates; median of 5 '
-        'batches of 200), *bonds* (every bond’s e and f: what `Plant` adds per step for the '
-        'energy figures). Cost per simulated second = 1000 × (step + bonds). The chain is N '
-        'actuated links (`add_actuated_link`, the leg’s parameters) with a torsional spring '
-        'between neighbours.\n')
+        'Each size in its own pinned process, with a fresh (empty) code cache: *derive* '
+        '(causality and state equations), *generate* (rate, Jacobian, bond and energy programs '
+        'and their compilation to Python), *C build* (the programs translated to C and '
+        'compiled with `cc`: a kernel built from the cached programs less one loaded once '
+        'built), *step* (one ros2 step at 1 ms: Jacobian, LU, two rates; median of 5 batches '
+        'of 200) on the Python programs (`RosenbrockSolver`, LAPACK’s LU) and on the C kernel '
+        '(`NativeRosenbrock`, its dense LU), *bonds* (every bond’s e and f: what `Plant` adds '
+        'per step for the energy figures; C: `BoundKernel.bonds`). Cost per simulated second '
+        '= 1000 × (step + bonds). The chain is N actuated links (`add_actuated_link`, the '
+        'leg’s parameters) with a torsional spring between neighbours.\n')
     rows = []
     for m in res.get('models', []) + res.get('chain', []):
         name = m.get('model') or f'chain {m["links"]}'
         if m.get('error'):
-            rows.append([name, f'error: {m["error"]}'] + [''] * 7)
+            rows.append([name, f'error: {m["error"]}'] + [''] * 11)
             continue
         per_s = 1000 * (m['step_s'] + m['bonds_s'])
+        c_step, c_bonds = m.get('c_step_s'), m.get('c_bonds_s')
+        c_per_s = 1000 * (c_step + c_bonds) if c_step is not None and c_bonds is not None \
+            else None
         rows.append([name, m['n_states'], m['n_bonds'], m['jacobian_nonzeros'],
-                     _f(m['derive_s']), _f(m['generate_s']), _f(m['step_s'] * 1e6),
-                     _f(m['bonds_s'] * 1e6), _f(per_s)])
+                     _f(m['derive_s']), _f(m['generate_s']), _f(m.get('c_build_s')),
+                     _f(m['step_s'] * 1e6), _f(c_step * 1e6 if c_step is not None else None),
+                     _f(m['bonds_s'] * 1e6),
+                     _f(c_bonds * 1e6 if c_bonds is not None else None),
+                     _f(per_s), _f(c_per_s)])
     out.append(_table(['model', 'states', 'bonds', 'Jacobian non-zeros', 'derive [s]',
-                       'generate [s]', 'step [µs]', 'bonds [µs]',
-                       'cost per simulated s [s]'], rows))
+                       'generate [s]', 'C build [s]', 'step, Python [µs]', 'step, C [µs]',
+                       'bonds, Python [µs]', 'bonds, C [µs]',
+                       'per simulated s, Python [s]', 'per simulated s, C [s]'], rows))
     ex, ex8 = res.get('exponents', {}), res.get('exponents_from_8_links', {})
+    names = {'derive_s': 'derive', 'generate_s': 'generate', 'c_build_s': 'C build',
+             'step_s': 'step (Python)', 'c_step_s': 'step (C)', 'bonds_s': 'bonds (Python)',
+             'c_bonds_s': 'bonds (C)'}
     out.append(
         '\nFitted exponents, time ∝ (states)^k over the chain (all sizes / from 8 links on): '
-        + ', '.join(f'{k[:-2]} {_f(ex.get(k), 2)} / {_f(ex8.get(k), 2)}'
-                    for k in ('derive_s', 'generate_s', 'step_s', 'bonds_s')) + '.\n')
+        + ', '.join(f'{label} {_f(ex.get(k), 2)} / {_f(ex8.get(k), 2)}'
+                    for k, label in names.items() if k in ex or k in ex8) + '.\n')
     chain = res.get('chain', [])
     if chain:
         out.append(f'e.g. `{chain[-1]["command"]}`, `{res["models"][0]["command"]}`\n')
@@ -481,12 +661,15 @@ def growth_section(res: dict | None) -> str:
 def summary_section(results: dict[str, dict | None]) -> str:
     rows = []
     off, acc, bgt, rt = (results.get(k) for k in ('offline', 'accuracy', 'bgt', 'realtime'))
-    for model, gait, target in (('quad', 'trot', 200.0), ('quad3d', 'stand', 50.0)):
+    for model, gait, target in (('quad', 'trot', 200.0), ('quad3d_held', 'trot', 50.0)):
         c = _case(off, model, gait)
         loop = c['rtf_loop'] if c else None
         step = c['rtf_step'] if c else None
+        kernel = ', '.join(c.get('kernel') or []) if c else ''
         rows.append([f'{model} {gait} RTF ≥ {target:g} (one core)',
-                     f'loop {_f(loop)}, step only {_f(step)}',
+                     f'loop {_f(loop)}, step only {_f(step)}'
+                     + (f' ({kernel} kernel)' if kernel else '')
+                     + (f'; error: {c["errors"][0][:100]}' if c and c.get('errors') else ''),
                      _ratio_text(loop, target)])
     if bgt and bgt.get('couplings', {}).get('thesis', {}).get('ratio_warm'):
         r = bgt['couplings']['thesis']['ratio_warm']
@@ -612,6 +795,138 @@ def _async_comparison(runs: list[dict]) -> str:
             + '; asynchronous ' + fig(asyn) + f' (one run each, same session): {verdict}.')
 
 
+def _ratio(python: Any, c: Any) -> str:
+    p, q = _num(python), _num(c)
+    return f'{_f(p / q)}×' if p and q else '–'
+
+
+def _done_kernel_text(off: dict, prim: dict, prim3: dict) -> str:
+    """Item 1 as done: what was built and what it gave, from the measured figures."""
+    py, c = _primitive_kernels(prim)
+    c = c or {}
+    quad = _case(off, 'quad', 'trot') or {}
+    leg = _case(off, 'leg', 'swing') or {}
+    qpy, lpy = quad.get('python') or {}, leg.get('python') or {}
+    d = quad.get('duration_s')
+    c_loop = _med(quad, 'worker_loop_s')
+    _, c3 = _primitive_kernels(prim3) if prim3 else ({}, None)
+    py3 = _primitive_kernels(prim3)[0] if prim3 else {}
+    c3_step, py3_step = (c3 or {}).get('solver_step_us'), py3.get('solver_step_us')
+    if not c3:
+        q3 = ''
+    elif _num(c3_step) is None:
+        q3 = (f' For quad3d ({prim3.get("n_states")} states) the C step failed from the '
+              f'initial state, motors off: `{str(c3_step)[:160]}`; the Python step from the '
+              f'same state {"ran, " + _f(py3_step) + " µs" if _num(py3_step) else "failed too"}.')
+    else:
+        q3 = (f' For quad3d ({prim3.get("n_states")} states) a step costs {_f(c3_step)} µs '
+              f'against {_f(py3_step)} µs ({_ratio(py3_step, c3_step)}).')
+    return (
+        '**1. The physics loop was interpreted Python — done: it steps in C.** Proposed: C from '
+        'the same CSE programs, built with the system `cc`, cached and loaded with ctypes, for '
+        'a whole control period with a sparse LU. Done (quad_bg_sim.bondgraph.native): the '
+        'generated straight-line Python programs (rhs, Jacobian, bonds, energy) are translated '
+        'to C through `ast`, with the same operations in the same order (so both agree to '
+        'rounding, which test_native.py checks), compiled with `cc` into the code cache and '
+        'loaded with ctypes; `NativeRosenbrock` runs one whole Rosenbrock step per call '
+        '(Jacobian, a dense LU with partial pivoting rather than the sparse LU proposed, the '
+        'stages), so there is one Python call per physics step, not one per control period. '
+        '`Plant(native=True)` is the default; `Plant(native=False)`, `RunConfig(native=False)` '
+        'or `QUAD_BG_SIM_NATIVE=0` keep the Python programs, the reference implementation. '
+        f'Measured (unprofiled, section 1): for the quad a ros2 step costs '
+        f'{_f(c.get("solver_step_us"))} µs in C against {_f(py.get("solver_step_us"))} µs '
+        f'({_ratio(py.get("solver_step_us"), c.get("solver_step_us"))}), a whole `Plant.step` '
+        f'{_f(c.get("plant_step_us"))} µs against {_f(py.get("plant_step_us"))} µs '
+        f'({_ratio(py.get("plant_step_us"), c.get("plant_step_us"))}).{q3} The quad trot '
+        f'loop runs at RTF {_f(d / c_loop if c_loop and d else None)} against '
+        f'{_f(qpy.get("rtf_loop"))} on the Python programs ({_f(qpy.get("speedup_loop"))}×; '
+        f'the time in `Plant.step` alone {_f(qpy.get("speedup_step"))}×), the leg '
+        f'{_f(lpy.get("speedup_loop"))}× ({_f(lpy.get("speedup_step"))}× in the step). The '
+        'loop gains less than the step because the Python around the kernel is unchanged '
+        '(below).\n')
+
+
+def _done_powers_text(off: dict, prim: dict, py3: dict, c3: dict | None) -> str:
+    """Item 2 as done, from the measured figures."""
+    py, c = _primitive_kernels(prim)
+    c = c or {}
+    quad = _case(off, 'quad', 'trot') or {}
+    record = _us_per_period(quad, quad, 'record_s') if quad else None
+    calls = [_num(c.get(k)) for k in ('energy_us', 'group_powers_us', 'bound_bonds_us')]
+    kernel_calls = sum(calls) if all(v is not None for v in calls) else None
+    q3 = (f', quad3d {_f((c3 or {}).get("group_powers_us"))} µs against '
+          f'{_f(py3.get("powers_us"))} µs' if c3 else '')
+    return (
+        '**2. Energy bookkeeping evaluated every bond in Python — done: one C call.** Proposed: '
+        'a generated group-powers program. Done as `BoundKernel.group_powers`: the C bond '
+        'program and the power matrix’s sparse weighting of the e·f products in one call, '
+        'once per physics step (and once after each `set_currents`): '
+        f'{_f(c.get("group_powers_us"))} µs against `Derived.powers`’ '
+        f'{_f(py.get("powers_us"))} µs for the quad '
+        f'({_ratio(py.get("powers_us"), c.get("group_powers_us"))}){q3}. The plant’s bond '
+        'values, stored energy and power-balance residual come from the kernel too. The record '
+        'still makes three kernel calls per sample (stored energy, residual, traction: '
+        f'{_f(kernel_calls)} µs together), so merging them is no longer worth much: record '
+        f'sampling costs {_f(record)} µs per control period, nearly all of it the Python '
+        'around those calls (numpy row writes, the body state, stance and slip per leg).\n')
+
+
+def _bound_text(off: dict, profile: dict, prim: dict) -> str:
+    """Say what bounds the offline RTF now, with measured shares, and what comes next."""
+    quad = _case(off, 'quad', 'trot')
+    if not quad:
+        return ''
+    _, c = _primitive_kernels(prim)
+    c = c or {}
+    period = _period(quad)
+    n_sub = int(round(period / 1e-3))
+    loop = _us_per_period(quad, quad, 'worker_loop_s')
+    step = _us_per_period(quad, quad, 'step_s')
+    control = _us_per_period(quad, quad, 'control_s')
+    record = _us_per_period(quad, quad, 'record_s')
+    if None in (loop, step, control, record) or not loop:
+        return ''
+    rest = loop - step - control - record
+    solver, powers, plant = (_num(c.get(k)) for k in ('solver_step_us', 'group_powers_us',
+                                                      'plant_step_us'))
+    overhead = plant - solver - powers if None not in (solver, powers, plant) else None
+    servo, gait = (_share(profile, k) for k in ('servo_currents', 'gait_reference'))
+    split = (f'; the profile splits it servo {_f(100 * servo / (servo + gait), 2)} %, gait '
+             f'schedule {_f(100 * gait / (servo + gait), 2)} %' if servo and gait else '')
+    kernel_only = n_sub * (solver + powers) if None not in (solver, powers) else None
+    kernel_rtf = period * 1e6 / kernel_only if kernel_only else None
+    n = prim['n_states']
+
+    def pct(v: float) -> str:
+        return f'{100 * v / loop:.0f} %'
+
+    target = period * 1e6 / 200.0
+    return (
+        '**Next: the Python around the kernel bounds the offline RTF (the first two '
+        f'targets).** Per {_f(period * 1e3)} ms control period of the quad trot (unprofiled, '
+        f'`bench.worker` on the C kernel, section 1) the loop takes {_f(loop)} µs (RTF '
+        f'{_f(period * 1e6 / loop)}): `Plant.step` {_f(step)} µs ({pct(step)}), the controller '
+        f'{_f(control)} µs ({pct(control)}{split}), record sampling {_f(record)} µs '
+        f'({pct(record)}) and the rest of the loop (joint readings, `set_currents`) '
+        f'{_f(rest)} µs ({pct(rest)}). Of one physics step’s {_f(plant)} µs the C step is '
+        f'{_f(solver)} µs and the group powers {_f(powers)} µs: {_f(overhead)} µs is '
+        '`Plant.step`’s own Python (the step loop, the floating-point error state, each '
+        'leg’s contact hysteresis, the energy integration in numpy). RTF 200 allows '
+        f'{_f(target)} µs per control period for all of it; the {n_sub} C steps and group '
+        f'powers alone take {_f(kernel_only)} µs (RTF {_f(kernel_rtf)}). '
+        '*Proposals:* (a) one C call per control period: the physics steps with the contact '
+        'hysteresis and the energy integration in the runtime, and in the same call the servo '
+        '(a PD law and current limits per joint) and the gait schedule (its piecewise '
+        'reference, tabulated by the controller in Python once per gait), so the Python per '
+        'period is that call and the record; (b) the record filled from arrays that call '
+        'writes (stored energy, residual, traction, body state), or sampled less often than '
+        'every control period where a run does not need it; (c) for the step itself, a sparse '
+        'LU with its pattern and pivoting order fixed at generation (the quad Jacobian has '
+        f'{prim["jacobian_nonzeros"]} non-zeros of {n ** 2}, where the dense LU does about '
+        f'n³/3 = {_f(n ** 3 / 3)} multiply-adds per step). (a) and (b) bound the loop by the '
+        'kernel figure above; RTF 200 needs the step itself faster, (c).\n')
+
+
 def proposals_section(results: dict[str, dict | None]) -> str:
     """Hot spots and what to do about them, with the measured figures they rest on."""
     off = results.get('offline') or {}
@@ -624,76 +939,61 @@ def proposals_section(results: dict[str, dict | None]) -> str:
     prim = quad.get('primitives', {})
     prim3 = q3.get('primitives', {})
     out = ['## Hot spots and proposals\n']
+    py3, c3 = _primitive_kernels(prim3) if prim3 else ({}, None)
     if prim:
-        control = (_share(quad, 'servo_currents') or 0) + (_share(quad, 'gait_reference') or 0)
-        per_ms = 1e3 / (_case(off, 'quad', 'trot') or {}).get('rtf_loop', float('nan'))
-        out.append(
-            '**1. The physics loop is interpreted Python (offline RTF, the first two targets).** '
-            f'For the planar quad one millisecond of simulation costs about {_f(per_ms)} µs of '
-            f'loop: two ros2 steps of {_f(prim["solver_step_us"])} µs, each with the '
-            f'generated rhs twice ({_f(prim["rhs_us"])} µs), the Jacobian once '
-            f'({_f(prim["jac_us"])} µs, of which the scatter into a dense array is part), a '
-            f'LAPACK LU ({_f(prim["getrf_us"])} µs) and two solves '
-            f'({_f(prim["getrs_us"])} µs), and about 20 small numpy calls; the group powers of '
-            f'the energy bookkeeping ({_pct(_share(quad, "powers"))} of the loop, from '
-            'Plant.step and the record); the record sampling '
-            f'({_pct(_share(quad, "record_sample"))}); servo and gait '
-            f'({_pct(control)}). RTF 200 means 5 µs per simulated millisecond for everything: '
-            'not reachable by tuning the Python (one call of a generated function with 34 '
-            'float locals costs more than a microsecond). *Proposal:* generate C from the '
-            'same CSE programs (sympy’s C printer; compile with the system `cc` into a shared '
-            'object cached next to the Python code, loaded with ctypes, no new dependency) '
-            'for one whole control period: the n Rosenbrock steps with a sparse LU whose '
-            'pattern and pivoting order are fixed at generation (the quad Jacobian has '
-            f'{prim["jacobian_nonzeros"]} non-zeros of {prim["n_states"] ** 2}; quad3d '
-            f'{prim3.get("jacobian_nonzeros", "–")} of {prim3.get("n_states", 0) ** 2} at '
-            'the standing state), the group powers and the contact hysteresis. Estimated: '
-            'well under 5 µs per 1 ms step for the quad (a few hundred flops), one Python '
-            'call per 2 ms. Keep the Python stepper as the reference implementation and test '
-            'the C one against it to rounding, on the closed forms already in '
-            'test_integrate.py.\n')
-    if prim:
-        out.append(
-            '**2. Energy bookkeeping evaluates every bond.** `Derived.powers` runs the whole '
-            f'bond program ({prim["n_bonds"]} bonds, {_f(prim["bonds_us"])} µs for the quad; '
-            f'{prim3.get("n_bonds", "–")} bonds, {_f(prim3.get("bonds_us"))} µs for quad3d) '
-            'to form about twenty group powers, after every step and again after each '
-            f'`set_currents` (and the record calls it for the residual): '
-            f'{_pct(_share(quad, "powers"))} of the quad loop, {_pct(_share(q3, "powers"))} of '
-            'quad3d’s. *Proposal:* generate a '
-            '`group_powers(t, y, u, P)` program (CSE over just the products the power matrix '
-            'uses, most of them sharing the rate program’s subexpressions), and compute the '
-            'record’s residual, traction and stored energy from one bond evaluation per '
-            f'sample instead of three (record sampling is {_pct(_share(quad, "record_sample"))} '
-            'of the quad loop). Both are independent of item 1 and give about 1.5× on the '
-            'Python loop.\n')
+        out += [t for t in (_done_kernel_text(off, prim, prim3),
+                            _done_powers_text(off, prim, py3, c3), _bound_text(off, quad, prim))
+                if t]
     cold = {c['model']: c for c in off.get('cold', [])}
     derive = {m['model']: m.get('derive_s') for m in growth.get('models', [])}
+    build = {m['model']: m.get('c_build_s') for m in growth.get('models', [])}
     if cold:
         q = cold.get('quad') or next(iter(cold.values()))
-        out.append(
-            '**3. Start-up re-derives the equations every time.** The cache holds generated '
-            'code only, so a warm start still imports sympy and runs `derive` '
-            f'({_f(derive.get("quad"))} s for the quad, {_f(derive.get("quad3d"))} s for '
-            f'quad3d): warm start-up {_f(_med(q, "startup_warm_s"))} s, of which import '
-            f'{_f(_med(q, "import_s"))} s, for a {_f(_med(q, "setup_warm_s"))} s set-up. Cold, '
-            f'quad3d’s generation adds {_f(_med(cold.get("quad3d", {}), "setup_cold_s"))} s '
-            '(its Jacobian program, sympy CSE of the 3D kinematics). *Proposal:* store with '
-            'the generated code what `Plant` needs of the `StateEquations` (state, input and '
-            'parameter names, initial values, the power matrix), keyed by the structure key '
-            '(it can be computed from the graph before deriving), and import sympy lazily: a '
-            'warm start-up becomes the numpy/scipy import plus reading one JSON file, about '
-            '0.3 s.\n')
+        built = ', '.join(f'{k} {_f(v)} s' for k, v in build.items() if v is not None)
+        c_build = (f' Cold, the C kernel’s build adds {built} (section 5); it is cached with '
+                   'the generated code.' if built else '')
+        if _warm_skips_derive(off, growth):
+            out.append(
+                '**3. Start-up re-derived the equations every time — addressed.** A warm start '
+                'now loads the generated code from the cache without deriving: warm set-up '
+                f'{_f(_med(q, "setup_warm_s"))} s for the {q["model"]}, against '
+                f'{_f(derive.get(q["model"]))} s for `derive` alone; warm start-up '
+                f'{_f(_med(q, "startup_warm_s"))} s, of which import '
+                f'{_f(_med(q, "import_s"))} s (numpy, scipy, sympy and the packages: importing '
+                'sympy lazily, only where the cache misses, is what is left of the proposal).'
+                + (f' Cold, quad3d’s set-up is '
+                   f'{_f(_med(cold["quad3d"], "setup_cold_s"))} s (its Jacobian program, sympy '
+                   'CSE of the 3D kinematics).' if 'quad3d' in cold else '')
+                + f'{c_build}\n')
+        else:
+            out.append(
+                '**3. Start-up re-derives the equations every time.** The cache holds generated '
+                'code only, so a warm start still imports sympy and runs `derive` '
+                f'({_f(derive.get("quad"))} s for the quad, {_f(derive.get("quad3d"))} s for '
+                f'quad3d): warm start-up {_f(_med(q, "startup_warm_s"))} s, of which import '
+                f'{_f(_med(q, "import_s"))} s, for a {_f(_med(q, "setup_warm_s"))} s set-up. '
+                f'Cold, quad3d’s generation adds '
+                f'{_f(_med(cold.get("quad3d", {}), "setup_cold_s"))} s (its Jacobian program, '
+                f'sympy CSE of the 3D kinematics).{c_build} *Proposal:* store with the '
+                'generated code what `Plant` needs of the `StateEquations` (state, input and '
+                'parameter names, initial values, the power matrix), keyed by the structure key '
+                '(it can be computed from the graph before deriving), and import sympy lazily: '
+                'a warm start-up becomes the numpy/scipy import plus reading one JSON file and '
+                'loading one shared object, about 0.3 s.\n')
     if bgt.get('ratio_warm'):
+        bgt_date = ((results.get('bgt') or {}).get('date') or '?')[:10]
         out.append(
             f'**4. Against BondGraphTools ({_f(bgt["ratio_warm"])}×, target 20×).** For 10 s of '
             f'the leg ours spends {_f(_med(bgt, "ours_import_s"))} s importing, '
-            f'{_f(_med(bgt, "ours_setup_s"))} s setting up (derive) and '
-            f'{_f(_med(bgt, "ours_loop_s"))} s simulating; BondGraphTools '
+            f'{_f(_med(bgt, "ours_setup_s"))} s setting up (model, code from the cache or '
+            f'derived and generated, kernel, plant) and {_f(_med(bgt, "ours_loop_s"))} s '
+            f'simulating (run {bgt_date}); BondGraphTools '
             f'{_f(_med(bgt, "bgt_import_s"))} s, {_f(_med(bgt, "bgt_derive_s"))} s and '
-            f'{_f(_med(bgt, "bgt_simulate_s"))} s. End to end ours is dominated by start-up, so '
-            'proposal 3 (no sympy, no derive when warm) is the first step (to about 5×), and '
-            'proposal 1 (compiled stepping, and then no scipy import either) the second; 20× '
+            f'{_f(_med(bgt, "bgt_simulate_s"))} s. End to end ours is dominated by start-up: '
+            'the loop is now on the C kernel (item 1), so what is left is the imports and the '
+            'set-up: proposal 3 (no derive and no sympy import when warm) first, then scipy '
+            'imported only for the reference methods (the C step needs no LAPACK; today '
+            'integrate.py imports scipy at the top); 20× '
             'needs the whole process under about 0.2 s, which only both together reach. Both '
             'tools integrate the thesis’ 1e8 / 1e7 couplings without trouble and agree; '
             'neither gets slower with them (the soft 1e3 / 1e2 run costs the same): ours is '
@@ -715,7 +1015,7 @@ def proposals_section(results: dict[str, dict | None]) -> str:
         ours, same, coarse = (eq.get(k) or {}
                               for k in ('ours', 'radau_same_grid', 'radau_2ms_grid'))
         out.append(
-            '**5. The quad needs 0.25 ms steps for 1e-4 rad, and then Radau is close.** '
+            '**5. The quad needs 0.25 ms steps for 1e-4 rad.** '
             'Halving h from 2 ms down, the observed orders of the joint error are '
             f'{orders("ros2")} (ros2) and {orders("rodas3")} (rodas3): the methods reach '
             'their orders 2 and 3 only below about 0.5 ms (the leg has them from 2 ms on). '
@@ -724,11 +1024,13 @@ def proposals_section(results: dict[str, dict | None]) -> str:
                f'(v_reg = {_f(c["time_scales"].get("v_reg"))} m/s, '
                'config/planar_contact.yaml), and a step must be well below it. ' if tau else '')
             + 'The largest error is made in the first ~10 ms (the servo’s first currents on a '
-            'plant at rest, which sets the feet sliding). At equal accuracy our cheapest is '
-            f'{ours.get("method", "–")} at {_f((ours.get("step") or 0) * 1e3)} ms; Radau on '
-            f'that grid costs {_f(same.get("ratio_vs_ours"))}× as much, but Radau restarted '
-            f'once per 2 ms control period costs {_f(coarse.get("ratio_vs_ours"))}× ours, its '
-            'adaptive sub-steps resolving the fast sliding only where it happens. '
+            'plant at rest, which sets the feet sliding). '
+            + (f'At equal accuracy our cheapest is {ours.get("method")} at '
+               f'{_f(ours["step"] * 1e3)} ms; Radau on that grid costs '
+               f'{_f(same.get("ratio_vs_ours"))}× as much, Radau restarted once per 2 ms '
+               f'control period {_f(coarse.get("ratio_vs_ours"))}× ours, its adaptive '
+               'sub-steps resolving the fast sliding only where it happens. '
+               if ours.get('step') else 'None of our steps reached 1e-4 rad in this run. ')
             + _sensitivity_text(acc) +
             '*Proposals:* (a) if the contact model allows, raise v_reg (sticking then creeps '
             'at up to v_reg under full load, a modelling decision for MODEL.md §8); '
@@ -738,6 +1040,7 @@ def proposals_section(results: dict[str, dict | None]) -> str:
             'gait’s initial rates, the first currents ramped) to remove the start-up '
             'transient. Re-measure with `python -m bench accuracy`.\n')
     runs = [r for r in rt.get('runs', []) if not r.get('error')]
+    rt_date = (rt.get('date') or '?')[:10]
     if runs:
         worst = max(runs, key=lambda r: r.get('rtf_deviation') or 0)
         ticks = [(r['rate_hz'], (r.get('tick_ms') or {}).get('p50')) for r in runs
@@ -770,8 +1073,10 @@ def proposals_section(results: dict[str, dict | None]) -> str:
             'tick: `energy`, `motor_power` and `foot_contacts` are monitoring data, 50 Hz is '
             'plenty, which removes half the DDS writes; (b) letting Fast DDS send from its own '
             'thread (`RMW_FASTRTPS_PUBLICATION_MODE=ASYNCHRONOUS` in the nodes’ environment) '
-            'leaves the physics thread only the queueing; (c) compiled stepping '
-            '(proposal 1) for the remaining third; (d) run the '
+            'leaves the physics thread only the queueing; (c) the physics now steps on the C '
+            f'kernel (item 1; the figures of section 4 are from {rt_date}, re-measure with '
+            '`python -m bench realtime`): what remains of it per tick is the Python around '
+            'the kernel, as offline (the proposals after item 2); (d) run the '
             'physics thread at a real-time priority (`SCHED_FIFO` through '
             '`os.sched_setscheduler`, where permitted) and pin the simulator to one core, the '
             'other nodes to the other, so no other process delays a tick past the 50 ms '
@@ -781,22 +1086,29 @@ def proposals_section(results: dict[str, dict | None]) -> str:
     if ex8:
         chain = growth.get('chain', [])
         big = chain[-1] if chain else {}
+        models = {m.get('model'): m for m in growth.get('models', [])}
+        builds = ', '.join(f'{k} {_f(m.get("c_build_s"))} s' for k, m in models.items()
+                           if m.get('c_build_s') is not None)
         out.append(
             '**7. Growth.** From 8 links on, derive grows with exponent '
-            f'{_f(ex8.get("derive_s"), 2)}, generation {_f(ex8.get("generate_s"), 2)}, the '
-            f'step {_f(ex8.get("step_s"), 2)} and the bond evaluation '
-            f'{_f(ex8.get("bonds_s"), 2)} in the number of states. The step is linear while '
-            'the generated programs dominate and turns towards the dense LU’s cube at the '
-            f'largest size ({big.get("n_states", "–")} states: '
-            f'{_f((big.get("step_s") or 0) * 1e6)} µs per step, '
-            f'{big.get("jacobian_nonzeros", "–")} Jacobian non-zeros). The sparse LU of '
-            'proposal 1 keeps it linear (the chain’s Jacobian is banded). quad3d’s '
-            'generation time is the 3D kinematics’ expression size, not its state count.\n')
-    out.append(
-        '**Solver options hook.** `RunConfig` does not pass `solver_options` to `Plant` (which '
-        'accepts them): the accuracy runs use bench.worker, which replicates the runner’s '
-        'loop. A `RunConfig.solver_options: dict` forwarded to `Plant` (and `simulate --rtol '
-        '--atol` for the reference methods) would let the runner do it.\n')
+            f'{_f(ex8.get("derive_s"), 2)}, generation {_f(ex8.get("generate_s"), 2)}, the C '
+            f'build {_f(ex8.get("c_build_s"), 2)}; the step with {_f(ex8.get("step_s"), 2)} on '
+            f'the Python programs and {_f(ex8.get("c_step_s"), 2)} on the C kernel, the bond '
+            f'evaluation with {_f(ex8.get("bonds_s"), 2)} and {_f(ex8.get("c_bonds_s"), 2)}, in '
+            'the number of states. At the largest size '
+            f'({big.get("n_states", "–")} states, {big.get("jacobian_nonzeros", "–")} Jacobian '
+            f'non-zeros) a step costs {_f((big.get("step_s") or 0) * 1e6)} µs in Python and '
+            f'{_f((big.get("c_step_s") or 0) * 1e6) if big.get("c_step_s") else "–"} µs in C '
+            f'({_ratio(big.get("step_s"), big.get("c_step_s"))}): the C kernel removes the '
+            'interpreter’s cost per operation, which grows like the programs (linearly), '
+            + ('and what is left grows faster than linearly: the dense LU’s n³ takes over '
+               if (ex8.get('c_step_s') or 0) > 1.3 else
+               'and over these sizes the C step stays close to linear (the dense LU’s n³ is '
+               'still a small part of it) ')
+            + '(the sparse LU of the proposals after item 2 keeps it linear: the chain’s '
+            'Jacobian is banded). The C '
+            f'build ({builds}) is paid once per model structure (cached). quad3d’s generation '
+            'time is the 3D kinematics’ expression size, not its state count.\n')
     return '\n'.join(out)
 
 

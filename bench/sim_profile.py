@@ -31,7 +31,9 @@ FRAMES = {
     'message conversion (convert_from_py)': 'convert_from_py',
     'physics (Plant.step)': 'Plant.step ',
     'integrator step': 'FixedStepSolver.step ',
+    'the C step (BoundKernel.rosenbrock)': 'BoundKernel.rosenbrock ',
     'energy bookkeeping (Derived.powers)': 'Derived.powers ',
+    'energy bookkeeping, C (BoundKernel.group_powers)': 'BoundKernel.group_powers ',
     'observation (conversions.Observer)': 'Observer.',
 }
 

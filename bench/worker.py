@@ -4,10 +4,15 @@ Measured child process: the offline runner's loop with the time inside ``Plant.s
 ``python -m bench.worker --model quad --gait trot --duration 10`` prints one JSON object:
 ``import_s`` (the project's modules), ``setup_s`` (model, equations, generated code, plant),
 ``loop_s`` (the whole control loop, as ``RunRecord.meta['wall_s']``), ``step_s`` (inside
-``Plant.step`` alone) and the work counters. The loop is quad_bg_sim.runner.run's, line for line,
-so ``loop_s`` is comparable with ``simulate``'s ``wall_s``; it exists because the runner has no
-hook for solver options (``RunConfig`` does not pass ``Plant(solver_options=...)``) and no
-constant-reference "gait", both of which the accuracy and quad3d figures need.
+``Plant.step`` alone), ``control_s`` (the controller: gait schedule and servo), ``record_s``
+(``RunRecord.sample``), the work counters, and ``kernel``: ``'c'`` when the plant has the
+model's C kernel, ``'python'`` when it runs the generated Python programs (``--python`` forces
+them, as ``Plant(native=False)``; so do ``QUAD_BG_SIM_NATIVE=0`` and a kernel that could not be
+built); ``native_solver`` says whether the integrator itself steps in C (the Rosenbrock methods;
+the reference methods are scipy's). The loop is quad_bg_sim.runner.run's, line for line, so
+``loop_s`` is comparable with ``simulate``'s ``wall_s``; it exists for what the runner has no
+hook for: the time of each part, a constant-reference "gait" (quad3d) and the trajectory file
+the accuracy suite compares.
 
 ``--gait stand`` holds every joint at a constant reference (``--angle``, 0.1047 rad: the
 standing pose of test_spatial.py) instead of running a gait schedule. ``--save FILE.npz`` keeps
@@ -69,6 +74,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--atol', type=float, default=None, help='reference methods only')
     p.add_argument('--no-record', action='store_true',
                    help='skip the per-sample record (plant and controller only)')
+    p.add_argument('--python', action='store_true',
+                   help='step on the generated Python programs, not the C kernel')
     p.add_argument('--save', default=None, help='write the trajectory to this .npz file')
     return p
 
@@ -103,39 +110,52 @@ class Session:
         zeros = np.zeros(len(model.joints))
         start = controller.command(0.0, zeros, zeros)[0]
         self.plant = Plant(model, step=args.step, method=args.method, initial_angles=start,
-                           solver_options=options)
+                           solver_options=options, native=not args.python)
         self.model, self.controller = model, controller
         self.n_sub = int(round(args.control_period / args.step))
         self.n_control = int(round(args.duration / args.control_period))
         self.record = RunRecord.empty(model, self.gait_name if model.walking else None,
                                       self.n_control + 1, self.plant.power_names)
         self.t_setup = time.perf_counter()
-        self.loop_s = self.step_s = 0.0
+        self.loop_s = self.step_s = self.control_s = self.record_s = 0.0
         self.samples = 0
         self.error: str | None = None
 
     def loop(self) -> None:
-        """Run the control loop of quad_bg_sim.runner.run, timing ``Plant.step`` inside it."""
+        """
+        Run the control loop of quad_bg_sim.runner.run, timing its three parts.
+
+        The clock reads (six per control period, about 0.3 µs in all) are the only addition
+        to the runner's loop.
+        """
         from quad_bg_sim.plant import SimulationError
         plant, controller, record = self.plant, self.controller, self.record
         walking, no_record, n_sub = self.model.walking, self.args.no_record, self.n_sub
+        period = self.args.control_period
         clock = time.perf_counter
-        step_s = 0.0
+        step_s = control_s = record_s = 0.0
         wall = clock()
         k = 0
         try:
             for k in range(self.n_control + 1):
+                # Exact control instants, as the runner (and the nodes' stamps) use.
+                t = round(k * period, 9)
+                c0 = clock()
                 theta, omega = plant.joint_positions(), plant.joint_velocities()
-                ref, currents = controller.command(plant.t, theta, omega)
+                ref, currents = controller.command(t, theta, omega)
+                r0 = clock()
                 if no_record:
-                    record.t[k] = plant.t
+                    record.t[k] = t
                     record.theta[k] = theta
                     record.omega[k] = omega
                     if walking:
                         record.body[k] = plant.body_state()
                         record.stance[k] = [c.stance for c in plant.contacts.values()]
                 else:
-                    record.sample(k, plant, ref, currents)
+                    record.sample(k, plant, ref, currents, t)
+                r1 = clock()
+                control_s += r0 - c0
+                record_s += r1 - r0
                 if k == self.n_control:
                     break
                 plant.set_currents(currents)
@@ -145,7 +165,7 @@ class Session:
         except (SimulationError, FloatingPointError, ValueError) as exc:
             self.error = str(exc)
         self.loop_s = clock() - wall
-        self.step_s = step_s
+        self.step_s, self.control_s, self.record_s = step_s, control_s, record_s
         self.samples = k + 1
 
     def summary(self) -> dict:
@@ -154,10 +174,14 @@ class Session:
         solver = plant.solver
         return {
             'model': self.model.name, 'gait': self.gait_name, 'method': args.method,
-            'step': args.step, 'duration_s': args.duration, 'simulated_s': float(plant.t),
+            'step': args.step, 'control_period_s': args.control_period,
+            'duration_s': args.duration, 'simulated_s': float(plant.t),
             'error': self.error, 'import_s': self.t_import - T_START,
             'setup_s': self.t_setup - self.t_import, 'loop_s': self.loop_s,
-            'step_s': self.step_s, 'physics_steps': int(round(plant.t / args.step)),
+            'step_s': self.step_s, 'control_s': self.control_s, 'record_s': self.record_s,
+            'kernel': 'python' if plant.native is None else 'c',
+            'native_solver': type(solver).__name__ == 'NativeRosenbrock',
+            'physics_steps': int(round(plant.t / args.step)),
             'n_states': len(plant.equations.states), 'nfev': solver.nfev,
             'njev': solver.njev, 'nlu': solver.nlu, 'contact_switches': plant.contact_switches,
         }
