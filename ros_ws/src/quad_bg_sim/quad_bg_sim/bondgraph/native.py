@@ -47,6 +47,10 @@ class TranslationError(ValueError):
     """A generated program uses a construct the C printer does not know."""
 
 
+class BuildError(OSError):
+    """The C compiler is missing or failed."""
+
+
 def _expr(node: ast.AST) -> str:
     if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)) \
             and not isinstance(node.value, bool):
@@ -295,7 +299,7 @@ def _build(source: str, library: Path) -> None:
     """Compile ``source`` into the shared object ``library`` (atomically replaced)."""
     compiler = _compiler()
     if compiler is None:
-        raise OSError(f"no C compiler ({os.environ.get('CC', 'cc')}) on PATH")
+        raise BuildError(f"no C compiler ({os.environ.get('CC', 'cc')}) on PATH")
     library.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=library.parent) as tmp:
         c_file = Path(tmp) / 'kernel.c'
@@ -308,7 +312,7 @@ def _build(source: str, library: Path) -> None:
             capture_output=True, text=True)
         if result.returncode != 0:
             first = (result.stderr.strip().splitlines() or ['(no output)'])[0]
-            raise OSError(f'{Path(compiler).name} failed: {first}')
+            raise BuildError(f'{Path(compiler).name} failed: {first}')
         built.replace(library)
 
 
@@ -537,25 +541,31 @@ def load_kernel(code: dict, n_states: int, n_bonds: int, folder: Path | None,
     """
     Load the compiled kernel of generated ``code`` from ``folder``, building it there first.
 
-    :param folder: the code cache (None: build in a temporary directory, used once).
+    :param folder: the code cache (None, or a cache that cannot be written: build in a
+        temporary directory, used once).
     :param stem: the cache file name without suffix (model name and structure key).
     :return: the kernel, or None when native kernels are disabled or cannot be built.
     """
     if not enabled():
         return None
-    tag = f'{stem}-c{NATIVE_VERSION}'
-    temporary = None
-    if folder is None:
-        temporary = tempfile.mkdtemp(prefix='quad_bg_sim-')
-        folder = Path(temporary)
-    library = folder / f'{tag}.so'
+    name = f'{stem}-c{NATIVE_VERSION}.so'
     try:
-        if not library.exists():
+        if folder is not None:
+            library = folder / name
+            if library.exists():
+                return NativeKernel(library, n_states, n_bonds)
+            try:
+                _build(c_source(code, n_states, n_bonds), library)
+                return NativeKernel(library, n_states, n_bonds)
+            except BuildError:
+                raise
+            except OSError:
+                pass    # a cache that cannot be written: build for this process only, below
+        with tempfile.TemporaryDirectory(prefix='quad_bg_sim-') as temporary:
+            # Loaded before the directory goes: the process keeps the mapped library.
+            library = Path(temporary) / name
             _build(c_source(code, n_states, n_bonds), library)
-        return NativeKernel(library, n_states, n_bonds)
+            return NativeKernel(library, n_states, n_bonds)
     except (OSError, TranslationError) as exc:
         _note(f'native kernel for {stem.split("-")[0]} not built ({exc})')
         return None
-    finally:
-        if temporary is not None:
-            shutil.rmtree(temporary, ignore_errors=True)

@@ -252,3 +252,11 @@ def test_the_library_is_cached_next_to_the_code(tmp_path):
     second = run_python(LOAD_LEG, QUAD_BG_SIM_CACHE=str(cache))
     assert second.stdout == first.stdout
     assert (cache / libraries[0]).stat().st_mtime_ns == mtime
+
+
+def test_a_cache_that_cannot_be_written_still_gets_a_kernel(tmp_path):
+    # The cache's parent is a file: neither the code nor the library can be stored there.
+    (tmp_path / 'file').write_text('')
+    result = run_python(LOAD_LEG, QUAD_BG_SIM_CACHE=str(tmp_path / 'file' / 'cache'))
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.splitlines()[0] == 'native' and 'quad_bg_sim:' not in result.stderr
