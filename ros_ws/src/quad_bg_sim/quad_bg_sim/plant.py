@@ -15,6 +15,7 @@ reference methods, the generated Python programs run. Both give the same numbers
 Nothing here imports rclpy: the offline runner and the simulator node both step this class.
 """
 
+import contextlib
 from dataclasses import dataclass
 from functools import lru_cache
 import math
@@ -35,6 +36,7 @@ class SimulationError(RuntimeError):
     """The integration failed (a non-finite state): the message says when and with what step."""
 
 
+_NO_GUARD = contextlib.nullcontext()
 REFERENCE_METHODS = {name for name, cls in METHODS.items() if issubclass(cls, ReferenceSolver)}
 
 
@@ -257,7 +259,9 @@ class Plant:
         h = self._step
         for _ in range(n):
             try:
-                with np.errstate(over='raise', invalid='raise', divide='raise'):
+                # The Python programs' overflows raise here; the C kernel reports its own.
+                with (np.errstate(over='raise', invalid='raise', divide='raise')
+                      if self.native is None else _NO_GUARD):
                     if not self._powers_fresh:
                         self._powers = powers(solver.t, solver.y)
                     solver.step()

@@ -207,10 +207,13 @@ class Gait:
         # min(): fmod can leave the cycle time a rounding error short of N T.
         slot = min(int(cycle // period), self._n_slots - 1)
         tau = cycle - slot * period
-        a1, a2, a3, a4, a5 = coefficients[slot]
-        theta = (((a1 * tau + a2) * tau + a3) * tau + a4) * tau + a5
-        rate = ((4.0 * a1 * tau + 3.0 * a2) * tau + 2.0 * a3) * tau + a4
-        accel = (12.0 * a1 * tau + 6.0 * a2) * tau + 2.0 * a3
+        # The quartic a1 tau^4 + ... + a5 and its two derivatives for every joint at once: one
+        # (3, 5) @ (5, n) product (the 1 kHz path; a dozen small-array operations cost more).
+        t2 = tau * tau
+        powers = np.array([[t2 * t2, t2 * tau, t2, tau, 1.0],
+                           [4.0 * t2 * tau, 3.0 * t2, 2.0 * tau, 1.0, 0.0],
+                           [12.0 * t2, 6.0 * tau, 2.0, 0.0, 0.0]])
+        theta, rate, accel = powers @ coefficients[slot]
         return theta, rate, accel
 
     def _table(self, joints: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:

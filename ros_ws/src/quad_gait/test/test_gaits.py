@@ -84,7 +84,8 @@ def test_walk_two_link_and_single_link(gaits, schedules):
             got = np.array(g.reference(t, joints))
             np.testing.assert_allclose(got, _expected(schedules, t, joints, pairs), atol=1e-12)
     # The single-link leg follows the link2 schedule (MODEL.md 6).
-    assert g.reference(0.3, ['front_link'])[0][0] == schedules['SF2'].evaluate(0.3)[0]
+    assert g.reference(0.3, ['front_link'])[0][0] == pytest.approx(
+        schedules['SF2'].evaluate(0.3)[0], abs=1e-12)
 
 
 def test_swing(gaits, schedules):
