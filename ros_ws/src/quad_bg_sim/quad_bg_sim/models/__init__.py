@@ -6,6 +6,7 @@ and observe it (joint order, current inputs, angle states, contact inputs, body 
 """
 
 from dataclasses import dataclass, field
+from functools import partial
 import math
 from pathlib import Path
 from typing import Callable, Mapping
@@ -104,7 +105,8 @@ def _planar(model_id: str, legs: dict, links_per_leg: int, description: str):
     return build
 
 
-def _standing_on_longest_legs(model: Model, angles: Mapping[str, float]) -> dict[str, float]:
+def _standing_on_longest_legs(model: Model, angles: Mapping[str, float],
+                              held: bool = False) -> dict[str, float]:
     # The body starts level, as high as its longest leg reaches: that foot touches the ground,
     # the others hang above it (their heights are the suspensions' initial states). A held
     # suspension starts undeflected: it holds the hip where it starts.
@@ -115,8 +117,7 @@ def _standing_on_longest_legs(model: Model, angles: Mapping[str, float]) -> dict
     z0 = p['h'] + max(reach.values())
     values = {'z': z0}
     for leg in model.legs:
-        values[f'q_{leg}_suspension'] = 0.0 if model.name == 'quad3d_held' \
-            else z0 - p['h'] - reach[leg]
+        values[f'q_{leg}_suspension'] = 0.0 if held else z0 - p['h'] - reach[leg]
     return values
 
 
@@ -134,7 +135,8 @@ def _spatial(model_id: str, title: str, held: bool) -> Callable[[Mapping[str, fl
         return Model(model_id, g, tuple(QUAD3D_LEGS), ordered, walking=True, hips=hips,
                      link_lengths=lengths,
                      knees={leg: f'{leg}_knee_spring' for leg in QUAD3D_LEGS}, spatial=True,
-                     initial_states=_standing_on_longest_legs, traction_axes=('x', 'y'))
+                     initial_states=partial(_standing_on_longest_legs, held=held),
+                     traction_axes=('x', 'y'))
     return build
 
 
