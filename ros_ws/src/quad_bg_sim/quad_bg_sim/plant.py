@@ -101,7 +101,7 @@ def _negated(pair: tuple[int, float]) -> tuple[int, float]:
 
 @lru_cache(maxsize=None)
 def derived_for(model_id: str, structure: tuple[str, ...]) -> Derived:
-    """Derive and generate code once per model structure (parameters stay symbolic)."""
+    """Load (or derive and generate) the code once per model structure; parameters stay symbols."""
     model = build_model(model_id)
     names, matrix = _power_groups(model)
     return Derived(equation_layout(model.graph), compile_graph(model.graph), matrix, names)
