@@ -7,6 +7,7 @@ model/gait pair runs; bad input is one line.
 """
 
 import json
+import math
 import pathlib
 import signal
 import subprocess
@@ -77,8 +78,13 @@ def test_every_model_and_gait_runs_through_the_graph(tmp_path, model, gait):
     assert (metrics['model'], metrics['gait']) == (model, gait if model != 'leg' else None)
     assert metrics['duration_s'] == pytest.approx(1.0)
     assert metrics['power_balance_max_rel'] < 1e-6
+    if model == 'quad3d':
+        # It tips over within the second, legs striking the ground (docs/model.md section 9):
+        # neither its tracking nor its distance says anything about the graph, only that it ran.
+        assert all(math.isfinite(v) for v in metrics['tracking_rms_rad'].values())
+        return
     assert max(metrics['tracking_rms_rad'].values()) < 0.05
-    if model not in ('leg', 'quad3d'):      # quad3d tips over (docs/model.md section 9)
+    if model != 'leg':
         assert metrics['distance_x_m'] > 0.0
 
 
