@@ -41,8 +41,10 @@ sim:
     # (quad_gait config/servo.yaml) is the same, so a healthy gait node is never clamped.
     current_limit: 40000.0
     # Fraction of a publish period a tick waits for the answer to the latest state when it is
-    # late, before applying the command held (real-time modes; lockstep always waits). The
-    # publish instants may slip by up to this much; the deadlines themselves do not drift.
+    # late, before applying the command held (real-time modes; lockstep always waits). On
+    # time it waits only the slack the tick does not need; behind, the whole grace (a burst of
+    # ticks on held commands would run the servo open loop). The publish instants may slip by
+    # up to this much; the deadlines themselves do not drift.
     command_grace: 0.5
     # s of simulation time. A command answering a state older than this (by its stamp label)
     # is stale and rejected.

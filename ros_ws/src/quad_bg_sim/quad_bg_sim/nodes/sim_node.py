@@ -12,8 +12,9 @@ anchor + k period / real_time_factor; more than 50 ms behind, the deadlines are 
 with a warning rather than caught up in a burst); a TopicPump that waits on the two high-rate
 subscriptions and takes every message as it arrives; an executor spinning continuously for the
 services and the parameter services. Real-time modes: when the answer to the latest state is
-late, a tick waits for it up to ``command_grace`` of the period (only the slack the tick does
-not need). Lockstep (``real_time_factor`` 0): every tick waits for the answer to the state
+late, a tick waits for it up to ``command_grace`` of the period (on time, only the slack the
+tick does not need; behind its deadline, the whole grace, so that catching up stays closed
+loop). Lockstep (``real_time_factor`` 0): every tick waits for the answer to the state
 before it (up to ``LOCKSTEP_WALL_TIMEOUT`` of wall time; with the watchdog tripped it runs at
 real time until commands resume). With ``wait_for_commands`` the clock holds at t = 0 until
 the first valid command arrives (the state t = 0 is re-published at 10 Hz meanwhile, so a bag
@@ -624,7 +625,11 @@ class SimNode(Node):
                     # only the part the tick does not need (or the loop falls behind).
                     period = period_ns * 1e-9 / rate
                     slack = period - self._tick_estimate - 0.1 * period - max(lag, 0.0)
-                    wait = min(s.command_grace * period, slack)
+                    # Already late, the tick waits its whole grace anyway: catching up on held
+                    # commands runs the servo open loop for a burst of ticks, which a busy
+                    # machine turns into a diverging gait; the wall time lost is re-anchored.
+                    grace = s.command_grace * period
+                    wait = min(grace, slack) if slack > 0 else grace
                     if wait > 0:
                         self.gate.wait_answer(ns, wait)
                 if lag > max(MAX_LAG, 10 * period_ns * 1e-9 / rate):
