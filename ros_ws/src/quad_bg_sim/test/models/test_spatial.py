@@ -235,22 +235,32 @@ def test_lifting_balances_power_and_energy(lifted):
     assert abs(sources - stored - dissipated) < 5e-3 * throughput
 
 
-@pytest.mark.parametrize('gait', ['trot', 'pace', 'bound', 'amble'])
-def test_touchdowns_integrate_with_the_thesis_stiffness(gait):
-    # Feet lift off and touch down in the first 1.1 s; the front suspension has the thesis'
-    # K_f1 = 1e10 N/m, in series with the pad.
-    model = build_model('quad3d')
-    assert model.parameters['K_f1'] == 1e10
+def _walk(model_id: str, gait: str, seconds: float):
+    """Run a gait through the runner's loop; return the plant, start, max |rpy|, residual."""
+    model = build_model(model_id)
     controller = make_controller(model, resolve_gait(model, gait))
     plant = Plant(model, step=1e-3,
                   initial_angles=controller.gait.reference(0.0, model.joints)[0])
-    residual = 0.0
-    for k in range(550):
+    attitude, residual, start = [], 0.0, plant.pose()[:3].copy()
+    for k in range(int(round(seconds / 2e-3))):
         _, currents = controller.command(round(k * 2e-3, 9), plant.joint_positions(),
                                          plant.joint_velocities())
         plant.set_currents(currents)
         plant.step(2)
+        qw, qx, qy, qz = plant.pose()[3:]
+        attitude.append((np.arctan2(2 * (qw * qx + qy * qz), 1 - 2 * (qx * qx + qy * qy)),
+                         np.arcsin(np.clip(2 * (qw * qy - qz * qx), -1.0, 1.0)),
+                         np.arctan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))))
         residual = max(residual, plant.power_balance_residual())
+    return plant, start, np.abs(np.array(attitude)).max(axis=0), residual
+
+
+@pytest.mark.parametrize('gait', ['trot', 'pace', 'bound', 'amble'])
+def test_touchdowns_integrate_with_the_thesis_stiffness(gait):
+    # Feet lift off and touch down in the first 1.1 s; the front suspension has the thesis'
+    # K_f1 = 1e10 N/m, in series with the pad.
+    assert build_model('quad3d').parameters['K_f1'] == 1e10
+    plant, _, _, residual = _walk('quad3d', gait, 1.1)
     assert np.isfinite(plant.y).all()
     assert plant.contact_switches >= 2
     assert residual < 1e-9
@@ -299,25 +309,6 @@ def test_amble_leaves_the_centre_of_mass_outside_when_a_rear_leg_swings():
 
 
 # -- quad3d_held: the hips held by their suspensions (the thesis' reading) ---------------------
-def _walk_held(gait: str, seconds: float):
-    model = build_model('quad3d_held')
-    controller = make_controller(model, resolve_gait(model, gait))
-    plant = Plant(model, step=1e-3,
-                  initial_angles=controller.gait.reference(0.0, model.joints)[0])
-    attitude, residual, start = [], 0.0, plant.pose()[:3].copy()
-    for k in range(int(round(seconds / 2e-3))):
-        _, currents = controller.command(round(k * 2e-3, 9), plant.joint_positions(),
-                                         plant.joint_velocities())
-        plant.set_currents(currents)
-        plant.step(2)
-        qw, qx, qy, qz = plant.pose()[3:]
-        attitude.append((np.arctan2(2 * (qw * qx + qy * qz), 1 - 2 * (qx * qx + qy * qy)),
-                         np.arcsin(np.clip(2 * (qw * qy - qz * qx), -1.0, 1.0)),
-                         np.arctan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))))
-        residual = max(residual, plant.power_balance_residual())
-    return plant, start, np.abs(np.array(attitude)).max(axis=0), residual
-
-
 def test_held_hips_rest_on_the_suspensions_at_the_static_deflection():
     # Standing, each hip sinks until its suspension carries its share: total spring force =
     # total weight, and the springs' moments about the centre of mass balance.
@@ -344,7 +335,7 @@ def test_held_hips_rest_on_the_suspensions_at_the_static_deflection():
 
 @pytest.mark.parametrize('gait', ['trot', 'pace', 'bound'])
 def test_held_model_walks_forward_with_small_attitude(gait):
-    plant, start, (roll, pitch, yaw), residual = _walk_held(gait, 4.0)
+    plant, start, (roll, pitch, yaw), residual = _walk('quad3d_held', gait, 4.0)
     assert np.isfinite(plant.y).all()
     assert plant.pose()[0] - start[0] > 0.5, 'the gait carries the body forward'
     # The body rests on its four suspensions: it neither rolls nor pitches by more than a
@@ -361,7 +352,7 @@ def test_held_model_walks_forward_with_small_attitude(gait):
 
 
 def test_held_amble_is_statically_stable_and_barely_moves():
-    plant, start, (roll, pitch, yaw), residual = _walk_held('amble', 4.0)
+    plant, start, (roll, pitch, yaw), residual = _walk('quad3d_held', 'amble', 4.0)
     assert roll < 0.005 and pitch < 0.005 and yaw < 0.005
     assert abs(plant.pose()[0] - start[0]) < 0.05
     assert residual < 1e-9
