@@ -68,6 +68,17 @@ class RosenbrockTableau:
         """Return the number of stages s."""
         return len(self.m)
 
+    @property
+    def new_evaluations(self) -> list[bool]:
+        """
+        Return, per stage, whether it needs an F evaluation of its own.
+
+        A stage evaluated at the same point as the one before reuses its F (RODAS3's stage 2).
+        """
+        return [i == 0 or not (np.array_equal(self.a[i], self.a[i - 1])
+                               and self.alpha[i] == self.alpha[i - 1])
+                for i in range(self.stages)]
+
     def classical(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """
         Return the method in the classical form of Hairer and Wanner (eq. IV.7.4).
@@ -326,10 +337,7 @@ class RosenbrockSolver(FixedStepSolver):
         # Rows of the tableau as Python data so the step loop does no numpy indexing of them.
         self._a_rows = [np.ascontiguousarray(tab.a[i, :i]) for i in range(s)]
         self._c_rows = [np.ascontiguousarray(tab.c[i, :i]) for i in range(s)]
-        # A stage evaluated at the same point as the one before reuses its F (RODAS3's stage 2).
-        self._new_f = [i == 0 or not (np.array_equal(tab.a[i], tab.a[i - 1])
-                                      and tab.alpha[i] == tab.alpha[i - 1])
-                       for i in range(s)]
+        self._new_f = tab.new_evaluations
         self._alpha = [float(x) for x in tab.alpha]
         self._gamma_sum = [float(x) for x in tab.gamma_sum]
         self._m = np.ascontiguousarray(tab.m)

@@ -469,13 +469,9 @@ class BoundKernel:
 
 def packed_tableau(tableau: RosenbrockTableau) -> np.ndarray:
     """``[gamma, a, c, m, alpha, new_f]`` as ``qbg_rosenbrock`` reads it."""
-    s = tableau.stages
-    new_f = [1.0 if i == 0 or not (np.array_equal(tableau.a[i], tableau.a[i - 1])
-                                   and tableau.alpha[i] == tableau.alpha[i - 1]) else 0.0
-             for i in range(s)]
     return np.ascontiguousarray(np.concatenate(
         [[tableau.gamma], tableau.a.ravel(), tableau.c.ravel(), tableau.m, tableau.alpha,
-         new_f]), dtype=float)
+         np.array(tableau.new_evaluations, dtype=float)]), dtype=float)
 
 
 class NativeRosenbrock(FixedStepSolver):
