@@ -180,9 +180,8 @@ def cache_dir() -> Path | None:
     return Path(value) if value else Path.home() / '.cache' / 'quad_bg_sim'
 
 
-def structure_key(graph: BondGraph) -> str:
+def structure_key(g: BondGraph) -> str:
     """Hash of everything the generated code depends on (not the parameter values)."""
-    g = graph
     doc = {
         'version': CODE_VERSION,
         'elements': [(e.kind, e.name, sorted((k, str(v)) for k, v in e.params.items()))
@@ -228,9 +227,9 @@ def _stem(graph: BondGraph) -> str:
     return f'{graph.name}-{structure_key(graph)}'
 
 
-def _load_or_generate(graph: BondGraph, equations: Callable[[], StateEquations]) -> dict:
+def _load_or_generate(stem: str, equations: Callable[[], StateEquations]) -> dict:
     folder = cache_dir()
-    path = folder / f'{_stem(graph)}.json' if folder else None
+    path = folder / f'{stem}.json' if folder else None
     if path is not None and path.exists():
         try:
             return json.loads(path.read_text())
@@ -273,7 +272,8 @@ def compile_graph(graph: BondGraph, native: bool = True) -> CompiledEquations:
 
 def _compile(graph: BondGraph, equations: Callable[[], StateEquations], n: int,
              native: bool) -> CompiledEquations:
-    code = _load_or_generate(graph, equations)
+    stem = _stem(graph)      # the structure's hash, once
+    code = _load_or_generate(stem, equations)
     jac_values = compile_source(code['jac'], '_jac_values')
     flat = np.array(code['flat'], dtype=np.intp)
 
@@ -288,5 +288,5 @@ def _compile(graph: BondGraph, equations: Callable[[], StateEquations], n: int,
         energy=compile_source(code['energy'], 'energy'),
         sources={k: code[k] for k in ('rhs', 'jac', 'bonds', 'energy')},
         n_states=n, n_bonds=len(graph.bonds),
-        native=load_kernel(code, n, len(graph.bonds), cache_dir(), _stem(graph))
+        native=load_kernel(code, n, len(graph.bonds), cache_dir(), stem)
         if native else None)
