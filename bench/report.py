@@ -78,6 +78,26 @@ def _missing(name: str) -> str:
             f'bench/results/{name}.json.*\n')
 
 
+_SUITE_FAILED = 'Suite failed:\n\n```\n{}\n```\n'
+_NOT_MEASURED = 'Not measured: {}\n'
+
+
+def _opening(title: str, res: dict | None, name: str,
+             failure: str = _SUITE_FAILED) -> tuple[list[str], str | None]:
+    """
+    Open a section: its heading and run line, or its whole text when there is nothing to show.
+
+    :return: (the lines so far, None), or ([], the section's text) when the suite ``name`` has
+        no results or failed.
+    """
+    head = f'## {title}\n'
+    if res is None:
+        return [], head + _missing(name)
+    if res.get('error'):
+        return [], head + failure.format(res['error'])
+    return [head, _meta(res) + '\n'], None
+
+
 def _ratio_text(measured: float | None, target: float, higher_is_better: bool = True) -> str:
     if measured is None or measured != measured:
         return 'not measured'
@@ -99,12 +119,9 @@ def _case(res: dict, model: str, gait: str) -> dict | None:
 
 
 def offline_section(res: dict | None) -> str:
-    out = ['## 1. Offline speed (one core)\n']
-    if res is None:
-        return '\n'.join(out) + _missing('offline')
-    if res.get('error'):
-        return '\n'.join(out) + f'Suite failed:\n\n```\n{res["error"]}\n```\n'
-    out.append(_meta(res) + '\n')
+    out, whole = _opening('1. Offline speed (one core)', res, 'offline')
+    if whole is not None:
+        return whole
     out.append(
         f'Every run simulates {_f(res["duration_s"])} s in a process pinned to core 0 '
         f'({_code("taskset -c 0")}), median of {res["repeats"]} runs (min–max in brackets for '
@@ -392,12 +409,9 @@ def profile_section(res: dict) -> str:
 
 # -- 2 --------------------------------------------------------------------------------------
 def accuracy_section(res: dict | None) -> str:
-    out = ['## 2. Accuracy against a reference\n']
-    if res is None:
-        return '\n'.join(out) + _missing('accuracy')
-    if res.get('error'):
-        return '\n'.join(out) + f'Suite failed:\n\n```\n{res["error"]}\n```\n'
-    out.append(_meta(res) + '\n')
+    out, whole = _opening('2. Accuracy against a reference', res, 'accuracy')
+    if whole is not None:
+        return whole
     out.append(
         'The problem is the plant as the real-time loop steps it: currents held over each 2 ms '
         'control period, contact updated after every physics step h. For each h the reference '
@@ -468,12 +482,9 @@ def accuracy_section(res: dict | None) -> str:
 
 # -- 3 --------------------------------------------------------------------------------------
 def bgt_section(res: dict | None) -> str:
-    out = ['## 3. Against BondGraphTools\n']
-    if res is None:
-        return '\n'.join(out) + _missing('bgt')
-    if res.get('error'):
-        return '\n'.join(out) + f'Suite failed:\n\n```\n{res["error"]}\n```\n'
-    out.append(_meta(res) + '\n')
+    out, whole = _opening('3. Against BondGraphTools', res, 'bgt')
+    if whole is not None:
+        return whole
     out.append(
         'BondGraphTools 0.4.6 in its own venv (bench/.venv-bgt/.venv, created by the suite: '
         'scikits.odes 2.7.0 built against Debian’s libsundials-dev 6.4, sympy 1.12). Both '
@@ -531,12 +542,10 @@ def bgt_section(res: dict | None) -> str:
 
 # -- 4 --------------------------------------------------------------------------------------
 def realtime_section(res: dict | None) -> str:
-    out = ['## 4. Real-time quality of the node graph\n']
-    if res is None:
-        return '\n'.join(out) + _missing('realtime')
-    if res.get('error'):
-        return '\n'.join(out) + f'Not measured: {res["error"]}\n'
-    out.append(_meta(res) + '\n')
+    out, whole = _opening('4. Real-time quality of the node graph', res, 'realtime',
+                          failure=_NOT_MEASURED)
+    if whole is not None:
+        return whole
     if res.get('missing'):
         out.append(f'Not installed: {", ".join(res["missing"])} (those configurations are '
                    'left out).\n')
@@ -606,12 +615,9 @@ def realtime_section(res: dict | None) -> str:
 
 # -- 5 --------------------------------------------------------------------------------------
 def growth_section(res: dict | None) -> str:
-    out = ['## 5. Growth with model size\n']
-    if res is None:
-        return '\n'.join(out) + _missing('growth')
-    if res.get('error'):
-        return '\n'.join(out) + f'Suite failed:\n\n```\n{res["error"]}\n```\n'
-    out.append(_meta(res) + '\n')
+    out, whole = _opening('5. Growth with model size', res, 'growth')
+    if whole is not None:
+        return whole
     out.append(
         'Each size in its own pinned process, with a fresh (empty) code cache: *derive* '
         '(causality and state equations), *generate* (rate, Jacobian, bond and energy programs '
