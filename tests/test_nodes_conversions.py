@@ -99,10 +99,12 @@ def test_commands_beyond_the_limit_are_clamped_and_held():
 def test_unlabelled_and_fresh_stamped_commands_are_accepted():
     g = gate()
     assert g.offer((), np.array([1.0, 2.0]), None, wall=1.0) == cv.Verdict(True)
-    # Answering the latest state or one 20 ms (max_age) older is fresh.
-    assert g.offer(LEG, np.array([1.0, 2.0]), stamp_of(1.0), wall=1.0).accepted
+    # Answering the latest state or one 20 ms (max_age) older is fresh (the older one first:
+    # after the newer one it would be out of order).
     assert g.offer(LEG, np.array([1.0, 2.0]), stamp_of(0.98), wall=1.0).accepted
     assert g.answered_ns() == 980_000_000
+    assert g.offer(LEG, np.array([1.0, 2.0]), stamp_of(1.0), wall=1.0).accepted
+    assert g.answered_ns() == 1_000_000_000
 
 
 @pytest.mark.parametrize('wall, sim_s', [(0.21, 1.0), (0.0, 1.21)])
@@ -150,6 +152,93 @@ def test_throttle_allows_one_warning_per_kind_per_period():
     assert not th.ready('stale', 4.9)
     assert th.ready('stale', 5.0)
     assert th.suppressed == {'stale': 1}
+
+
+def test_out_of_order_commands_are_rejected_and_the_newer_one_held():
+    g = gate()
+    assert g.offer(LEG, np.array([1.0, 2.0]), stamp_of(0.998), wall=1.0).accepted
+    verdict = g.offer(LEG, np.array([5.0, 6.0]), stamp_of(0.996), wall=1.001)
+    assert not verdict.accepted and verdict.problem == 'out_of_order'
+    assert '0.996000 s' in verdict.message and '0.998000 s' in verdict.message
+    assert '\n' not in verdict.message
+    assert g.counts['out_of_order'] == 1 and g.accepted == 1
+    assert g.answered_ns() == 998_000_000
+    assert g.held(1.002, 1_000_000_000)[0].tolist() == [1.0, 2.0]
+    # In lockstep the simulator waits for the answer to its state: the old one is no answer.
+    assert g.wait_answer(998_000_000, 0.0)
+
+
+def test_a_repeated_answer_to_the_same_state_replaces_the_held_one():
+    g = gate()
+    assert g.offer(LEG, np.array([1.0, 2.0]), stamp_of(1.0), wall=1.0).accepted
+    assert g.offer(LEG, np.array([3.0, 4.0]), stamp_of(1.0), wall=1.001) == cv.Verdict(True)
+    assert g.held(1.002, 1_000_000_000)[0].tolist() == [3.0, 4.0]
+    assert sum(g.counts.values()) == 0
+
+
+def test_unstamped_commands_are_never_out_of_order():
+    g = gate()
+    assert g.offer(LEG, np.array([1.0, 2.0]), stamp_of(0.998), wall=1.0).accepted
+    assert g.offer((), np.array([3.0, 4.0]), None, wall=1.001).accepted
+    # With an unstamped command held there is no order to break.
+    assert g.offer(LEG, np.array([5.0, 6.0]), stamp_of(0.990), wall=1.002).accepted
+    assert sum(g.counts.values()) == 0
+
+
+def test_after_a_reset_small_stamps_are_in_order_again():
+    g = gate()
+    assert g.offer(LEG, np.array([1.0, 2.0]), stamp_of(1.0), wall=1.0).accepted
+    g.reset(wall=2.0, latest_ns=0, grace=1.0)
+    g.published(2_000_000)
+    # Past the grace period, so any rejection would be counted and warned about.
+    assert g.offer(LEG, np.array([3.0, 4.0]), stamp_of(0.0), wall=3.5).accepted
+    assert g.offer(LEG, np.array([5.0, 6.0]), stamp_of(0.002), wall=3.6).accepted
+    assert g.offer(LEG, np.array([7.0, 8.0]), stamp_of(0.0), wall=3.7).problem == 'out_of_order'
+    # Within the grace period an older answer is most likely one sent before the reset: quiet.
+    g.reset(wall=4.0, latest_ns=0, grace=1.0)
+    g.published(2_000_000)
+    assert g.offer(LEG, np.array([3.0, 4.0]), stamp_of(0.002), wall=4.1).accepted
+    assert g.offer(LEG, np.array([5.0, 6.0]), stamp_of(0.0), wall=4.2) == cv.Verdict(False)
+    assert g.counts['out_of_order'] == 1
+
+
+def test_flood_admits_a_few_commands_per_published_state():
+    g = cv.CommandGate(LEG, 100.0, 0.2, 0.02, flood_per_state=4, flood_rate=0.0,
+                       flood_burst=10)
+    # A burst up to flood_burst passes, then only flood_per_state per state published.
+    assert all(g.admit(1.0) for _ in range(10))
+    assert not g.admit(1.0) and g.counts['flood'] == 1
+    g.published(2_000_000)
+    assert [g.admit(1.0) for _ in range(6)] == [True] * 4 + [False] * 2
+    assert g.counts['flood'] == 3
+    # One command per state, the normal path, never runs out.
+    for k in range(100):
+        g.published(4_000_000 + 2_000_000 * k)
+        assert g.admit(1.0)
+    assert g.counts['flood'] == 3
+
+
+def test_flood_rate_admits_a_steady_source_at_a_low_publish_rate():
+    g = cv.CommandGate(LEG, 100.0, 0.2, 0.02, flood_per_state=4, flood_rate=200.0,
+                       flood_burst=10)
+    # 100 commands per second for 5 s with no state published: all admitted.
+    assert all(g.admit(k * 0.01) for k in range(500))
+    # 2000 per second: about 200 per second admitted (no state published).
+    admitted = sum(g.admit(5.0 + k * 0.0005) for k in range(2000))
+    assert 200 <= admitted <= 200 + 10 + 1
+    assert g.counts['flood'] == 2000 - admitted
+
+
+def test_throttle_counts_what_it_held_back_since_the_last_warning():
+    th = cv.Throttle(5.0)
+    assert th.check('stale', 0.0) == 0
+    assert th.check('stale', 1.0) is None and th.check('stale', 2.0) is None
+    assert th.check('flood', 2.5) == 0 and th.check('flood', 3.0) is None
+    assert th.check('stale', 5.0) == 2
+    assert th.check('stale', 10.0) == 0
+    assert th.suppressed == {'stale': 2, 'flood': 1}
+    assert th.summary() == 'warnings not logged (throttled): 1 flood, 2 stale'
+    assert cv.Throttle(5.0).summary() is None
 
 
 # -- observation and the run record -----------------------------------------------------------

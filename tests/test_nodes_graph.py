@@ -329,7 +329,7 @@ def test_every_kind_of_bad_command_is_survived_and_warned_once(tmp_path):
         assert sum(text in line for line in warnings) == 1, (kind, warnings)
     counts = json.loads(metrics.read_text())['sim_node']['commands_rejected']
     assert counts == {'wrong_length': 3, 'wrong_labels': 3, 'bad_stamp': 3, 'non_finite': 3,
-                      'over_limit': 3, 'stale': 3}
+                      'over_limit': 3, 'stale': 3, 'out_of_order': 0, 'flood': 0}
 
 
 def test_reset_and_pause_services(tmp_path):

@@ -40,7 +40,7 @@ from .record import RunRecord
 STAMP_PREFIX = 'stamp='
 # Kinds of bad motor command the gate reports (each warned about once per throttle period).
 COMMAND_PROBLEMS = ('wrong_length', 'wrong_labels', 'bad_stamp', 'non_finite', 'over_limit',
-                    'stale')
+                    'stale', 'out_of_order', 'flood')
 
 
 # -- stamps and labelled arrays ---------------------------------------------------------------
@@ -123,22 +123,44 @@ class Throttle:
     """
     Once per kind per ``period`` seconds: the rule for warnings about repeated bad input.
 
+    Warnings held back are counted: :meth:`check` says how many of the kind were held back
+    since the last one logged, :attr:`suppressed` keeps the totals per kind.
+
     :param period: seconds between two warnings of one kind.
     """
 
     def __init__(self, period: float = 5.0) -> None:
         self.period = float(period)
         self._last: dict[str, float] = {}
+        self._since: dict[str, int] = {}
         self.suppressed: dict[str, int] = {}
 
-    def ready(self, kind: str, now: float) -> bool:
-        """Whether a warning of ``kind`` may be logged at ``now`` (and, if so, note it)."""
+    def check(self, kind: str, now: float) -> int | None:
+        """
+        Decide whether a warning of ``kind`` may be logged at ``now`` (and, if so, note it).
+
+        :return: None (held back, counted), or how many of the kind were held back since the
+            last one logged.
+        """
         last = self._last.get(kind)
         if last is not None and now - last < self.period:
             self.suppressed[kind] = self.suppressed.get(kind, 0) + 1
-            return False
+            self._since[kind] = self._since.get(kind, 0) + 1
+            return None
         self._last[kind] = now
-        return True
+        return self._since.pop(kind, 0)
+
+    def ready(self, kind: str, now: float) -> bool:
+        """Whether a warning of ``kind`` may be logged at ``now`` (and, if so, note it)."""
+        return self.check(kind, now) is not None
+
+    def summary(self) -> str | None:
+        """One line of the totals held back per kind (None: none held back)."""
+        held = {k: n for k, n in self.suppressed.items() if n}
+        if not held:
+            return None
+        return 'warnings not logged (throttled): ' + ', '.join(
+            f'{n} {k}' for k, n in sorted(held.items()))
 
 
 # -- the motor command gate -------------------------------------------------------------------
@@ -164,9 +186,19 @@ class CommandGate:
     A command is rejected when its length or labels do not match the joints, its stamp label
     is malformed or names a state never published, a value is not finite, or it answers a state
     more than ``max_age`` seconds of simulation time older than the latest one published
-    (stale). Values beyond ``current_limit`` are clamped and the command is held. The held
-    command expires (the watchdog: currents zero) when ``watchdog_timeout`` has passed since it
-    arrived, in wall time or in simulation time, whichever comes first.
+    (stale), or a stamped command answers an older state than the held command does (out of
+    order: it would replace newer information). A repeated answer to the held command's own
+    state is accepted and replaces it (it is not older, and a controller may correct its
+    answer); unstamped commands carry no order and are always taken. Values beyond
+    ``current_limit`` are clamped and the command is held. The held command expires (the
+    watchdog: currents zero) when ``watchdog_timeout`` has passed since it arrived, in wall time
+    or in simulation time, whichever comes first.
+
+    Flood: :meth:`admit`, asked before a command is even read, lets through at most
+    ``flood_per_state`` commands per state published, plus ``flood_rate`` per wall second (so
+    that a steady source is no flood at a low publish rate), with bursts of up to
+    ``flood_burst`` (a backlog after a stall); the excess is counted as ``flood`` and dropped
+    unread, so that no publisher can make the simulator spend its time reading commands.
 
     Thread-safe: the executor thread offers commands, the physics thread reads them.
 
@@ -174,10 +206,14 @@ class CommandGate:
     :param current_limit: largest magnitude of a held current, A.
     :param watchdog_timeout: seconds a command stays valid, s.
     :param max_age: seconds of simulation time after which a stamped command is stale, s.
+    :param flood_per_state: commands admitted per state published (one answers it).
+    :param flood_rate: commands admitted per wall second besides, 1/s.
+    :param flood_burst: most commands admitted in a row after a quiet time.
     """
 
     def __init__(self, joints: Sequence[str], current_limit: float, watchdog_timeout: float,
-                 max_age: float, wall_timeout: float | None = None) -> None:
+                 max_age: float, wall_timeout: float | None = None, flood_per_state: int = 2,
+                 flood_rate: float = 100.0, flood_burst: int = 50) -> None:
         self.joints = tuple(joints)
         self.current_limit = float(current_limit)
         self.watchdog_timeout = float(watchdog_timeout)
@@ -191,6 +227,11 @@ class CommandGate:
         self.counts = dict.fromkeys(COMMAND_PROBLEMS, 0)
         self.accepted = 0
         self.trips = 0
+        self.flood_per_state = int(flood_per_state)
+        self.flood_rate = float(flood_rate)
+        self.flood_burst = float(flood_burst)
+        self._budget = self.flood_burst
+        self._budget_wall: float | None = None
         self.reset(0.0, 0)
 
     def reset(self, wall: float, latest_ns: int, grace: float = 0.0) -> None:
@@ -214,6 +255,26 @@ class CommandGate:
         """Note that the state stamped ``ns`` has been published."""
         with self._lock:
             self._latest_ns = int(ns)
+            self._budget = min(self.flood_burst, self._budget + self.flood_per_state)
+
+    def admit(self, wall: float) -> bool:
+        """
+        Decide, before reading it, whether the next command is read or dropped as a flood.
+
+        :param wall: arrival time, monotonic seconds.
+        :return: False: dropped, counted as ``flood``.
+        """
+        with self._lock:
+            if self._budget_wall is not None and wall > self._budget_wall:
+                self._budget = min(self.flood_burst,
+                                   self._budget + (wall - self._budget_wall) * self.flood_rate)
+            if self._budget_wall is None or wall > self._budget_wall:
+                self._budget_wall = wall
+            if self._budget >= 1.0:
+                self._budget -= 1.0
+                return True
+            self.counts['flood'] += 1
+            return False
 
     @property
     def latest_ns(self) -> int:
@@ -272,6 +333,15 @@ class CommandGate:
                 return self._reject('stale', f'motor_currents: answers the state at '
                                     f'{answered * 1e-9:.6f} s, {(latest - answered) * 1e-9:.3f}'
                                     f' s older than the latest ({latest * 1e-9:.6f} s): stale, '
+                                    'rejected', locked=True)
+            held = self._answered_ns
+            if answered is not None and held is not None and answered < held:
+                if wall < self._grace_until:
+                    # Most likely an answer sent before the reset, overtaken by a newer one.
+                    return Verdict(False)
+                return self._reject('out_of_order', f'motor_currents: answers the state at '
+                                    f'{answered * 1e-9:.6f} s, older than the one the held '
+                                    f'command answers ({held * 1e-9:.6f} s): out of order, '
                                     'rejected', locked=True)
             verdict = Verdict(True)
             over = np.abs(values) > self.current_limit

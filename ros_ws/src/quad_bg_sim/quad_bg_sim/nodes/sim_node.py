@@ -337,7 +337,7 @@ class SimNode(Node):
             subscriptions.append(self.create_subscription(
                 JointState, 'joint_references', self._on_reference, command_qos,
                 callback_group=pumped))
-        self.pump = TopicPump(self, subscriptions)
+        self.pump = TopicPump(self, subscriptions, admit={subscriptions[0]: self._admit_command})
         self.create_service(Trigger, 'reset', self._on_reset)
         self.create_service(SetBool, 'pause', self._on_pause)
         self.pub_description.publish(cv.description_msg(urdf_from_model(model)))
@@ -421,9 +421,25 @@ class SimNode(Node):
 
     # -- callbacks (commands and references: pump thread; services: executor thread) -----
     def _warn(self, kind: str, message: str) -> None:
-        if self.throttle.ready(kind, time.monotonic()):
-            self.get_logger().warning(f'{message} (repeats of this kind are not logged for '
-                                      f'{WARN_PERIOD:g} s)')
+        held_back = self.throttle.check(kind, time.monotonic())
+        if held_back is not None:
+            since = f'{held_back} more since the last; ' if held_back else ''
+            self.get_logger().warning(f'{message} ({since}repeats of this kind are not logged '
+                                      f'for {WARN_PERIOD:g} s)')
+
+    def log_suppressed(self) -> None:
+        """Log the totals of the throttled warnings not logged, if any (at shutdown)."""
+        line = self.throttle.summary()
+        if line is not None:
+            self.get_logger().info(line)
+
+    def _admit_command(self) -> bool:
+        # Asked by the pump before a motor_currents message is read: a flood is dropped unread.
+        if self.gate.admit(time.monotonic()):
+            return True
+        self._warn('flood', f'motor_currents: more than {self.gate.flood_per_state} commands '
+                   'per published state (a flood): the excess is dropped unread')
+        return False
 
     def _on_command(self, msg: Float64MultiArray) -> None:
         wall = time.monotonic()
@@ -740,6 +756,7 @@ class SimNode(Node):
             'publish_rate_hz': s.publish_rate, 'real_time_factor': s.real_time_factor,
             'commands_accepted': self.gate.accepted,
             'commands_rejected': dict(self.gate.counts), 'watchdog_trips': self.gate.trips,
+            'warnings_suppressed': dict(self.throttle.suppressed),
             'wake_error_ms': self.wake_error.summary(1e3),
             'tick_ms': self.tick_time.summary(1e3),
             'round_trip_ms': self.round_trip.summary(1e3),
@@ -804,6 +821,7 @@ def main(argv: list[str] | None = None) -> int:
             node.pump.stop()
             if pump is not None:
                 pump.join(1.0)
+            node.log_suppressed()
         if spinner is not None:
             spinner.stop()
         if node is not None:

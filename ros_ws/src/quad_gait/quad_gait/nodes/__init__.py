@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import pathlib
 import sys
 import threading
-from typing import Any, Mapping, NoReturn, Sequence
+from typing import Any, Callable, Mapping, NoReturn, Sequence
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
@@ -29,9 +29,13 @@ from rclpy.executors import ExternalShutdownException, ShutdownException, Single
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message
 from rclpy.subscription import Subscription
 
 from quad_gait.config import load_yaml
+
+# s. After a wake in which a subscription's ``admit`` dropped messages, the pump pauses this long.
+FLOOD_PAUSE = 1e-3
 
 _TYPES = {
     'double': (Parameter.Type.DOUBLE, ParameterType.PARAMETER_DOUBLE),
@@ -195,18 +199,28 @@ class TopicPump:
     until :meth:`stop` or the context shuts down; call it in a thread of its own (or the main
     thread), while an executor spins the node's other entities.
 
+    A subscription with an ``admit`` function is taken serialized and asks it before each
+    message: only an admitted one is deserialized and handed to the callback, the others are
+    dropped unread (counted in :attr:`dropped`). Taking a message serialized costs about a
+    fifth of taking it as a Python message, and after dropping some the pump pauses for
+    :data:`FLOOD_PAUSE` instead of waking for every message, so a flood costs little.
+
     :param node: the node owning the subscriptions.
     :param subscriptions: the subscriptions to serve.
     :param period: seconds between two checks for stop or shutdown when nothing arrives.
+    :param admit: subscription -> function of no argument, whether to read its next message.
     """
 
     def __init__(self, node: Node, subscriptions: Sequence[Subscription],
-                 period: float = 0.05) -> None:
+                 period: float = 0.05,
+                 admit: Mapping[Subscription, Callable[[], bool]] | None = None) -> None:
         self._node = node
         self._subscriptions = tuple(subscriptions)
+        self._admit = tuple((admit or {}).get(sub) for sub in self._subscriptions)
         self._timeout_ns = int(period * 1e9)
         self._stop = threading.Event()
         self.taken = 0
+        self.dropped = 0
 
     def stop(self) -> None:
         """Make :meth:`run` return within one period."""
@@ -227,6 +241,7 @@ class TopicPump:
 
     def _serve(self, wait_set, context) -> None:
         subs = self._subscriptions
+        flooded = False
         with ExitStack() as stack:
             for sub in subs:
                 stack.enter_context(sub.handle)
@@ -236,12 +251,23 @@ class TopicPump:
                 wait_set.add_subscription(sub.handle)
             wait_set.wait(self._timeout_ns)
             ready = wait_set.get_ready_entities('subscription')
-            for sub in subs:
+            for sub, admit in zip(subs, self._admit):
                 if sub.handle.pointer not in ready:
                     continue
                 while True:
-                    taken = sub.handle.take_message(sub.msg_type, sub.raw)
+                    taken = sub.handle.take_message(sub.msg_type, sub.raw or admit is not None)
                     if taken is None:
                         break
                     self.taken += 1
-                    sub.callback(taken[0])
+                    if admit is None:
+                        sub.callback(taken[0])
+                    elif admit():
+                        sub.callback(taken[0] if sub.raw else
+                                     deserialize_message(taken[0], sub.msg_type))
+                    else:
+                        self.dropped += 1
+                        flooded = True
+        if flooded:
+            # Let the flood pile up in the subscription's history (kept or discarded by DDS,
+            # without the GIL) rather than waking for every message of it.
+            self._stop.wait(FLOOD_PAUSE)

@@ -166,6 +166,9 @@ class GaitNode(Node):
         self.commander = Commander(gait, build, period, p['start_delay'])
         self.model = model
         self._last_warning: dict[str, float] = {}
+        # Warnings held back by the throttle: since the last one logged, and in total.
+        self._held_back: dict[str, int] = {}
+        self.suppressed: dict[str, int] = {}
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
                          reliability=ReliabilityPolicy.RELIABLE)
         self._currents = self.create_publisher(Float64MultiArray, 'motor_currents', 10)
@@ -197,7 +200,18 @@ class GaitNode(Node):
         now = self.get_clock().now().nanoseconds * 1e-9
         if now - self._last_warning.get(kind, -math.inf) >= WARN_PERIOD:
             self._last_warning[kind] = now
-            self.get_logger().warning(message)
+            held_back = self._held_back.pop(kind, 0)
+            self.get_logger().warning(
+                f'{message} ({held_back} more since the last)' if held_back else message)
+        else:
+            self._held_back[kind] = self._held_back.get(kind, 0) + 1
+            self.suppressed[kind] = self.suppressed.get(kind, 0) + 1
+
+    def log_suppressed(self) -> None:
+        """Log the totals of the throttled warnings not logged, if any (at shutdown)."""
+        if self.suppressed:
+            self.get_logger().info('warnings not logged (throttled): ' + ', '.join(
+                f'{n} {k}' for k, n in sorted(self.suppressed.items())))
 
     def _on_state(self, msg: JointState) -> None:
         c = self.commander
@@ -279,6 +293,7 @@ def main(argv: list[str] | None = None, gait: str | None = None, prog: str = 'ga
         if spinner is not None:
             spinner.stop()
         if node is not None:
+            node.log_suppressed()
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
