@@ -9,6 +9,7 @@ reading a damaged file record by record is the repair's.
 
 from dataclasses import dataclass
 import enum
+import re
 import struct
 from typing import Iterator
 import zlib
@@ -272,6 +273,15 @@ class Cursor:
         """Read everything left."""
         return bytes(self._take(len(self.body) - self.pos))
 
+    def end(self) -> None:
+        """
+        Check that the whole body was read.
+
+        :raises Truncated: bytes are left over (the record's length does not fit its fields).
+        """
+        if self.pos != len(self.body):
+            raise Truncated(f'record has {len(self.body) - self.pos} bytes after its last field')
+
 
 @dataclass(frozen=True)
 class SchemaRecord:
@@ -403,3 +413,207 @@ class RecordScanner:
             yield op, pos, view[pos + 9:pos + 9 + length]
             pos += 9 + length
             self.end = pos
+
+
+@dataclass(frozen=True)
+class FooterRecord:
+    """A decoded Footer record."""
+
+    summary_start: int
+    summary_offset_start: int
+    summary_crc: int
+
+
+@dataclass(frozen=True)
+class StatisticsRecord:
+    """A decoded Statistics record."""
+
+    message_count: int
+    schema_count: int
+    channel_count: int
+    attachment_count: int
+    metadata_count: int
+    chunk_count: int
+    start_time: int
+    end_time: int
+    channel_counts: dict[int, int]
+
+
+@dataclass(frozen=True)
+class ChunkIndexRecord:
+    """A decoded Chunk Index record."""
+
+    start_time: int
+    end_time: int
+    chunk_start: int
+    chunk_length: int
+    index_offsets: dict[int, int]
+    index_length: int
+    compression: str
+    compressed_size: int
+    uncompressed_size: int
+
+
+def parse_footer(body: bytes | memoryview) -> FooterRecord:
+    """Decode a Footer record body."""
+    cur = Cursor(body)
+    out = FooterRecord(cur.u64(), cur.u64(), cur.u32())
+    cur.end()
+    return out
+
+
+def parse_statistics(body: bytes | memoryview) -> StatisticsRecord:
+    """Decode a Statistics record body."""
+    cur = Cursor(body)
+    head = struct.unpack('<QHIIIIQQ', cur._take(42))
+    end = cur.pos + cur.u32()
+    counts = {}
+    while cur.pos < end:
+        cid = cur.u16()
+        counts[cid] = cur.u64()
+    cur.end()
+    return StatisticsRecord(*head, counts)
+
+
+def parse_chunk_index(body: bytes | memoryview) -> ChunkIndexRecord:
+    """Decode a Chunk Index record body."""
+    cur = Cursor(body)
+    times = (cur.u64(), cur.u64(), cur.u64(), cur.u64())
+    end = cur.pos + cur.u32()
+    offsets = {}
+    while cur.pos < end:
+        cid = cur.u16()
+        offsets[cid] = cur.u64()
+    out = ChunkIndexRecord(*times, offsets, cur.u64(), cur.string(), cur.u64(), cur.u64())
+    cur.end()
+    return out
+
+
+def parse_message_index(body: bytes | memoryview) -> tuple[int, list[tuple[int, int]]]:
+    """Decode a Message Index record body into (channel id, [(log time, offset)])."""
+    cur = Cursor(body)
+    cid = cur.u16()
+    data = cur.bytes32()
+    cur.end()
+    if len(data) % 16:
+        raise Truncated('message index entries are not 16 bytes each')
+    return cid, list(struct.iter_unpack('<QQ', data))
+
+
+def parse_data_end(body: bytes | memoryview) -> int:
+    """Decode a Data End record body into its data section CRC (0: none stored)."""
+    cur = Cursor(body)
+    crc = cur.u32()
+    cur.end()
+    return crc
+
+
+def read_footer(buf: bytes | memoryview) -> tuple[int, FooterRecord] | None:
+    """
+    Find the footer at the end of a whole file.
+
+    :param buf: the file's bytes.
+    :return: ``(footer record offset, footer)``, or None if the file does not end with a
+        footer record and the magic.
+    """
+    at = len(buf) - len(MAGIC) - 9 - 20
+    if at < len(MAGIC) or bytes(buf[-len(MAGIC):]) != MAGIC:
+        return None
+    op, length = _RECORD_HEAD.unpack_from(buf, at)
+    if op != Op.FOOTER or length != 20:
+        return None
+    return at, parse_footer(memoryview(buf)[at + 9:at + 29])
+
+
+def summary_crc(buf: bytes | memoryview, footer_at: int, footer: FooterRecord) -> int:
+    """Return the CRC the footer should carry: summary section and footer up to its CRC."""
+    return zlib.crc32(memoryview(buf)[footer.summary_start or footer_at:footer_at + 9 + 16])
+
+
+def check_record(op: int, body: bytes | memoryview) -> bytes | None:
+    """
+    Check that a record's content fits its declared length exactly.
+
+    A chunk is decompressed and CRC checked, and its inner records must tile it exactly and
+    each fit its length as well; any record whose fields do not add up to its length (a
+    flipped bit in a length, or not a record at all) is rejected.
+
+    :param op: the opcode.
+    :param body: the record content.
+    :return: a chunk's uncompressed records (None for other records).
+    :raises BagError: the record does not check.
+    """
+    if op == Op.CHUNK:
+        cur = Cursor(body)
+        rec = ChunkRecord(cur.u64(), cur.u64(), cur.u64(), cur.u32(), cur.string(),
+                          cur.bytes64())
+        cur.end()
+        if rec.start_time > rec.end_time:
+            raise BagError('chunk start time after its end time')
+        records = chunk_records(rec)
+        inner = RecordScanner(records)
+        for inner_op, offset, inner_body in inner:
+            if inner_op not in (Op.SCHEMA, Op.CHANNEL, Op.MESSAGE):
+                raise BagError(f'chunk holds a record of opcode {inner_op} at {offset}')
+            check_record(inner_op, inner_body)
+        if inner.stop_reason is not None:
+            raise BagError(f'chunk records do not add up ({inner.stop_reason})')
+        return records
+    cur = Cursor(body)
+    if op == Op.SCHEMA:
+        cur.u16(), cur.string(), cur.string(), cur.bytes32()
+    elif op == Op.CHANNEL:
+        cur.u16(), cur.u16(), cur.string(), cur.string(), cur.string_map()
+    elif op == Op.MESSAGE:
+        cur.u16(), cur.u32(), cur.u64(), cur.u64(), cur.rest()
+    elif op == Op.METADATA:
+        cur.string(), cur.string_map()
+    elif op == Op.MESSAGE_INDEX:
+        parse_message_index(body)
+        return None
+    elif op == Op.DATA_END:
+        cur.u32()
+    elif op in (Op.HEADER, Op.FOOTER) or op not in Op.__members__.values():
+        raise BagError(f'opcode {op:#04x} does not belong in the data section')
+    else:
+        return None   # attachments and summary records: kept as they are, content unused
+    cur.end()
+    return None
+
+
+# Records a resynchronising scan looks for: those that carry data, and the end of the data.
+_RESYNC_OPS = (Op.CHUNK, Op.SCHEMA, Op.CHANNEL, Op.METADATA, Op.DATA_END)
+_RESYNC = re.compile(b'[' + b''.join(re.escape(bytes([op])) for op in _RESYNC_OPS) + b']')
+
+
+def find_record(buf: bytes | memoryview, start: int, limit: int) -> int:
+    """
+    Return the offset of the next record at or after ``start`` that checks, or ``limit``.
+
+    Candidates are bytes with the opcode of a chunk, schema, channel, metadata or data end
+    record whose announced length fits before ``limit``; a candidate is taken only if
+    :func:`check_record` accepts it (for a chunk: it decompresses, its CRC matches and its
+    records add up).
+
+    :param buf: the file's bytes.
+    :param start: where to start looking.
+    :param limit: the end of the data section.
+    :return: the record's offset.
+    """
+    view = memoryview(buf)
+    for match in _RESYNC.finditer(view, start, limit):
+        pos = match.start()
+        if pos + 9 > limit:
+            break
+        op, length = _RECORD_HEAD.unpack_from(view, pos)
+        if pos + 9 + length > limit:
+            continue
+        body = view[pos + 9:pos + 9 + length]
+        if op == Op.CHUNK and (length < 40 or 40 + Cursor(body, 28).u32() > length):
+            continue
+        try:
+            check_record(op, body)
+        except BagError:
+            continue
+        return pos
+    return limit

@@ -191,19 +191,193 @@ def test_repair_of_a_complete_bag_changes_nothing_it_reads(tmp_path):
     assert read_metadata_file(bag).custom_data == {'run': '7'}
 
 
-def test_corrupt_chunk_stops_the_salvage_there(tmp_path):
+def test_a_corrupt_chunk_of_an_unfinished_file_costs_only_that_chunk(tmp_path):
     bag = tmp_path / 'crc'
     path, durable = write_unfinished(bag, n=12, per_chunk=4)
     data = bytearray(path.read_bytes())
-    s = salvage_file(path)
     # Flip a byte inside the last message of the second chunk: its CRC no longer matches.
     needle = cdr_string('m7')
     at = bytes(data).index(needle)
     data[at + len(needle) - 2] ^= 0xFF
     path.write_bytes(bytes(data))
     damaged = salvage_file(path)
-    assert len(damaged.messages) == 4 < len(s.messages)
-    assert 'CRC' in damaged.stop_reason
+    assert [m.data for m in damaged.messages] == [d for _, _, d in durable[:4] + durable[8:]]
+    assert damaged.chunks == 2 and len(damaged.dropped) == 1
+    assert 'CRC mismatch' in damaged.dropped[0][2]
+    assert damaged.dropped[0][0] < at < damaged.dropped[0][1]
+
+
+def write_finished(bag, n=60, per_chunk=5, compression='none', topics=('/a', '/b')):
+    """
+    Write a closed bag with a chunk every per_chunk messages.
+
+    :return: (file path, [[(log_time, topic, payload)] of each chunk]).
+    """
+    clock = Clock()
+    chunks, pending = [], []
+    with BagWriter(bag, fsync=False, chunk_interval_s=1.0, clock=clock,
+                   compression=compression) as w:
+        for t in topics:
+            w.add_topic(TopicMetadata(t, 'std_msgs/msg/String'))
+        for i in range(n):
+            topic = topics[i % len(topics)]
+            rec = (1_000 + 7 * i, topic, cdr_string(f'message {i} ' + 'x' * (i % 13)))
+            w.write(topic, rec[2], rec[0], rec[0] - 1)
+            pending.append(rec)
+            if (i + 1) % per_chunk == 0:
+                clock.now += 1.0
+                w.tick()
+                chunks.append(pending)
+                pending = []
+    assert not pending
+    return w.file_paths[-1], chunks
+
+
+def chunk_spans(path):
+    """Return (start, end) of every chunk record, from the mcap package's chunk indexes."""
+    from mcap.reader import make_reader
+    with open(path, 'rb') as f:
+        indexes = make_reader(f).get_summary().chunk_indexes
+    return [(ci.chunk_start_offset, ci.chunk_start_offset + ci.chunk_length)
+            for ci in sorted(indexes, key=lambda ci: ci.chunk_start_offset)]
+
+
+def read_independently(bag):
+    """Return [(log_time, topic, payload)] read by rosbags, after checking mcap agrees."""
+    from mcap.reader import make_reader
+    with Reader(bag) as r:
+        got = [(t, c.topic, raw) for c, t, raw in r.messages()]
+        for c, _, raw in r.messages():
+            TYPESTORE.deserialize_cdr(raw, c.msgtype)
+    meta = read_metadata_file(bag)
+    other = []
+    for rel in meta.relative_file_paths:
+        with open(bag / rel, 'rb') as f:
+            reader = make_reader(f)
+            assert reader.get_summary().chunk_indexes          # indexed
+            other += [(m.log_time, c.topic, m.data)
+                      for _, c, m in reader.iter_messages(log_time_order=True)]
+    assert sorted(other) == sorted(got)
+    assert meta.message_count == len(got)
+    return got
+
+
+@pytest.mark.parametrize('compression', ['none', 'zstd', 'lz4'])
+@pytest.mark.parametrize('where', ['payload', 'length'])
+def test_repair_keeps_every_chunk_but_the_corrupt_one(tmp_path, compression, where):
+    src = tmp_path / 'src'
+    path, chunks = write_finished(src, compression=compression)
+    spans = chunk_spans(path)
+    assert len(spans) == len(chunks) == 12
+    original = path.read_bytes()
+    for k in (0, 5, len(spans) - 1):
+        start, end = spans[k]
+        data = bytearray(original)
+        # A bit of the compressed records, or of the record's own length field.
+        at = end - 3 if where == 'payload' else start + 3
+        data[at] ^= 0x10
+        path.write_bytes(bytes(data))
+        out = tmp_path / f'fixed_{k}'
+        report = repair_bag(src, output=out)
+        expected = [m for i, c in enumerate(chunks) if i != k for m in c]
+        assert read_independently(out) == expected
+        [line] = report.warnings()
+        assert f'kept {len(spans) - 1} chunks ({len(expected)} messages)' in line
+        assert '1 chunks and 5 messages lost' in line
+        # The dropped range: from the chunk to the next record that checks (the next chunk,
+        # or for the last one the rosbag2 metadata record after it).
+        [(a, b, why)] = salvage_file(path).dropped
+        assert a == start and end <= b <= (spans[k + 1][0] if k + 1 < len(spans) else b)
+        assert f'dropped {b - a} bytes in 1 range(s): {a}-{b} ({why})' in line
+        assert ('CRC' in why or 'decompress' in why) if where == 'payload' else True
+    path.write_bytes(original)
+
+
+def test_ten_random_bit_flips_cost_only_the_chunks_they_hit(tmp_path):
+    import random
+    src = tmp_path / 'src'
+    path, chunks = write_finished(src, n=400, per_chunk=8, compression='zstd')
+    spans = chunk_spans(path)
+    original = path.read_bytes()
+    header_end = 8 + 9 + 4 + len('ros2') + 4 + len(LIBRARY)
+    rng = random.Random(20261216)
+    for trial in range(3):
+        flips = sorted(rng.randrange(header_end, len(original)) for _ in range(10))
+        data = bytearray(original)
+        for at in flips:
+            data[at] ^= 1 << rng.randrange(8)
+        path.write_bytes(bytes(data))
+        out = tmp_path / f'fixed_{trial}'
+        repair_bag(src, output=out)
+        got = read_independently(out)
+        intact = [m for (a, b), c in zip(spans, chunks) if not any(a <= f < b for f in flips)
+                  for m in c]
+        everything = [m for c in chunks for m in c]
+        assert set(intact) <= set(got) <= set(everything)
+        assert len(got) == len(set(got))
+        assert len(intact) >= 8 * (len(chunks) - 10)
+
+
+def test_lost_channel_record_is_taken_from_the_summary(tmp_path):
+    src = tmp_path / 'src'
+    path, chunks = write_finished(src, n=20, per_chunk=5)
+    data = bytearray(path.read_bytes())
+    at = bytes(data).index(b'/b')        # the data section's channel record of /b comes first
+    data[at - 4] ^= 0x01                 # its topic's length: the record no longer adds up
+    path.write_bytes(bytes(data))
+    s = salvage_file(path)
+    assert sorted(c.topic for c in s.channels.values()) == ['/a', '/b']
+    assert any('channel 2 taken from the summary' in r for r in s.recovered)
+    report = repair_bag(src, output=tmp_path / 'out')
+    assert read_independently(tmp_path / 'out') == [m for c in chunks for m in c]
+    assert 'taken from the summary' in report.warnings()[0]
+
+
+def test_lost_channel_record_without_summary_is_reported(tmp_path):
+    src = tmp_path / 'src'
+    path, durable = write_unfinished(src, n=12, per_chunk=4)
+    data = bytearray(path.read_bytes())
+    at = bytes(data).index(b'/b')
+    data[at - 4] ^= 0x01
+    path.write_bytes(bytes(data))
+    report = repair_bag(src, output=tmp_path / 'out')
+    assert read_independently(tmp_path / 'out') == [m for m in durable if m[1] == '/a']
+    [line] = report.warnings()
+    assert '6 messages of channel 2 not kept: its channel record was lost' in line
+
+
+def two_recordings(tmp_path):
+    folder = tmp_path / 'mixed'
+    a, _ = write_unfinished(tmp_path / 'one', n=8, per_chunk=4)
+    b, _ = write_unfinished(tmp_path / 'two', n=12, per_chunk=4)
+    folder.mkdir()
+    shutil.copy(a, folder / 'first.mcap')
+    shutil.copy(b, folder / 'second.mcap')
+    return folder
+
+
+def test_two_unrelated_files_without_metadata_are_not_merged(tmp_path):
+    folder = two_recordings(tmp_path)
+    with pytest.raises(BagError, match=r'2 .mcap files \(first.mcap, second.mcap\) and no '
+                       r"metadata.yaml naming them as one bag's split files"):
+        repair_bag(folder)
+    assert sorted(os.listdir(folder)) == ['first.mcap', 'second.mcap']
+    # One of them, named, into a new bag; in place it would leave a mixed folder.
+    with pytest.raises(BagError, match='repair it into a new bag'):
+        repair_bag(folder / 'second.mcap')
+    report = repair_bag(folder / 'second.mcap', output=tmp_path / 'out')
+    assert report.metadata.relative_file_paths == ('second.mcap',)
+    assert len(read_independently(tmp_path / 'out')) == 12
+    assert sorted(os.listdir(folder)) == ['first.mcap', 'second.mcap']
+
+
+def test_a_file_the_metadata_does_not_list_is_not_merged(tmp_path):
+    bag = tmp_path / 'run'
+    write_finished(bag, n=10, per_chunk=5)
+    a, _ = write_unfinished(tmp_path / 'other', n=4, per_chunk=4)
+    shutil.copy(a, bag / 'stray.mcap')
+    with pytest.raises(BagError, match='stray.mcap not part of the bag metadata.yaml'):
+        repair_bag(bag, output=tmp_path / 'out')
 
 
 @pytest.mark.parametrize('content, error, message', [

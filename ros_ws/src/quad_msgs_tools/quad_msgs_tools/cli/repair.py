@@ -1,9 +1,12 @@
 """
 repair BAG: make a bag whose recorder died readable again.
 
-Salvages every complete chunk of each (truncated) MCAP file, rewrites the files with fresh
-message indexes, statistics and summary, and writes a matching metadata.yaml. In place by
-default (originals kept in BAG/unrepaired/); with --output a new bag is written instead.
+Salvages every intact chunk of each (truncated or damaged) MCAP file, skipping corrupt
+stretches, rewrites the files with fresh message indexes, statistics and summary, and writes
+a matching metadata.yaml. What was dropped (bytes, chunks, messages) is reported on stderr,
+one line per damaged file. In place by default (originals kept in BAG/unrepaired/); with
+--output a new bag is written instead. A directory whose .mcap files are not one bag's
+splits (no metadata.yaml naming them) is refused: name one file, with --output.
 """
 
 import sys
@@ -25,7 +28,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(user_args(argv))
 
     def body() -> int:
-        print(repair_bag(args.bag, args.output, args.compression).summary())
+        report = repair_bag(args.bag, args.output, args.compression)
+        for line in report.warnings():
+            sys.stderr.write(f'repair: warning: {line}\n')
+        print(report.summary())
         return 0
 
     return run_guarded('repair', body)
