@@ -347,7 +347,14 @@ def write_comparison(records: Mapping[str, RunRecord], out: str | Path) -> Compa
     from quad_bg_sim.plots import plot_body_x, plot_joint_angles, plot_paths
 
     out = check_output_dir(out)
-    metrics = {label: compute_metrics(r) for label, r in records.items()}
+    metrics = {}
+    for label, r in records.items():
+        try:
+            metrics[label] = compute_metrics(r)
+        except (ValueError, IndexError, KeyError) as exc:
+            # A bag that lacks a topic the metrics need (energy, contacts, ...).
+            raise ValueError(f'run {label}: its record lacks what the metrics need '
+                             f'({type(exc).__name__}: {exc})') from None
     differences = parameter_differences(records)
     table = comparison_table(metrics)
     files: dict[str, Path] = {}

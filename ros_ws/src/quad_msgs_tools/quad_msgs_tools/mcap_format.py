@@ -581,6 +581,26 @@ def check_record(op: int, body: bytes | memoryview) -> bytes | None:
     return None
 
 
+def frame(view: memoryview, pos: int, limit: int) -> tuple[str | None, int, int]:
+    """
+    Check that a whole record starts at ``pos`` (its content is not looked at).
+
+    :param view: the file's bytes.
+    :param pos: where the record should start.
+    :param limit: the end of the section it belongs to.
+    :return: ``(why it is no record, or None; its opcode; its end)``.
+    """
+    if pos + 9 > limit:
+        return 'record header cut off', 0, limit
+    op, length = _RECORD_HEAD.unpack_from(view, pos)
+    if op == 0:
+        return 'zero bytes where a record should start', op, limit
+    end = pos + 9 + length
+    if end > limit:
+        return f'record cut off ({length} bytes announced, {limit - pos - 9} left)', op, limit
+    return None, op, end
+
+
 # Records a resynchronising scan looks for: those that carry data, and the end of the data.
 _RESYNC_OPS = (Op.CHUNK, Op.SCHEMA, Op.CHANNEL, Op.METADATA, Op.DATA_END)
 _RESYNC = re.compile(b'[' + b''.join(re.escape(bytes([op])) for op in _RESYNC_OPS) + b']')

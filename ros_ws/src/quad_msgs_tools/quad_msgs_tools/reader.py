@@ -9,13 +9,16 @@ Messages are then read through the indexes with the mcap package and merged acro
 log-time order.
 """
 
+import contextlib
 from dataclasses import dataclass, field
 import datetime
 import heapq
+import io
 import os
 import pathlib
 import struct
 from typing import IO, Iterable, Iterator
+import zlib
 
 import yaml
 
@@ -196,6 +199,7 @@ def read_mcap_summary(path: str | os.PathLike) -> McapSummary:
             raise IncompleteBagError(
                 f'{path}: no footer: the recording did not finish (run: repair '
                 f'{path.parent if path.parent.joinpath(METADATA_FILE).exists() else path})')
+        _check_summary_crc(path, stream, size, tail)
         try:
             stream.seek(0)
             reader = make_reader(stream)
@@ -223,6 +227,26 @@ def read_mcap_summary(path: str | os.PathLike) -> McapSummary:
             end_time=stats.message_end_time, channel_counts=dict(stats.channel_message_counts),
             chunk_compressions={ci.compression for ci in summary.chunk_indexes},
             rosbag2=rosbag2, chunk_indexes=list(summary.chunk_indexes))
+
+
+def _check_summary_crc(path: pathlib.Path, stream: IO[bytes], size: int, tail: bytes) -> None:
+    """Check the footer's summary CRC (when the writer stored one) before using the summary."""
+    try:
+        footer = fmt.parse_footer(memoryview(tail)[9:9 + 20])
+    except BagError:
+        raise BagError(f'{path}: malformed footer (run: repair {path})') from None
+    footer_at = size - len(fmt.MAGIC) - _FOOTER_RECORD
+    if not footer.summary_crc:
+        return
+    if not footer.summary_start <= footer_at:
+        raise BagError(f'{path}: footer gives summary start {footer.summary_start}, past the '
+                       f'footer at byte {footer_at} (run: repair {path})')
+    start = footer.summary_start or footer_at
+    stream.seek(start)
+    summary = stream.read(footer_at + 9 + 16 - start)
+    if zlib.crc32(summary) != footer.summary_crc:
+        raise BagError(f'{path}: summary CRC mismatch: the summary is damaged (run: repair '
+                       f'{path})')
 
 
 def _parse_serialized(path: pathlib.Path, text: str) -> BagMetadata:
@@ -276,6 +300,8 @@ class BagReader:
     def __init__(self, path: str | os.PathLike) -> None:
         self.path = pathlib.Path(path)
         if self.path.is_dir():
+            if not (self.path / METADATA_FILE).exists() and not any(self.path.glob('*.mcap')):
+                raise BagError(f'{self.path}: not a bag (no {METADATA_FILE}, no .mcap files)')
             self.metadata = read_metadata_file(self.path)
             if self.metadata.storage_identifier != 'mcap':
                 raise BagError(f"{self.path}: storage '{self.metadata.storage_identifier}' is "
@@ -311,11 +337,13 @@ class BagReader:
         Return the stored schemas.
 
         :return: type name -> ``(encoding, definition text)``.
+        :raises UnknownMessageTypeError: a ``ros2msg`` definition does not parse.
         """
         out = {}
         for s in self.summaries:
             for schema in s.schemas.values():
-                out.setdefault(schema.name, (schema.encoding, schema.data.decode('utf-8')))
+                if schema.name not in out:
+                    out[schema.name] = (schema.encoding, definition_text(s.path, schema))
         return out
 
     @property
@@ -345,8 +373,10 @@ class BagReader:
         reading = _indexed_messages if indexed else _linear_messages
         try:
             yield from reading(summary, topics, start_ns, end_ns)
-        except BagError:
-            raise
+        except BagError as exc:
+            if str(exc).startswith(str(summary.path)):
+                raise
+            raise BagError(f'{summary.path}: {exc}') from None
         except (struct.error, ValueError, EOFError, OSError) as exc:
             raise BagError(
                 f'{summary.path}: corrupt chunk: {type(exc).__name__} {exc}') from None
@@ -359,6 +389,29 @@ class BagReader:
 
     def __exit__(self, *exc_info: object) -> None:
         pass
+
+
+def definition_text(path: pathlib.Path, schema: fmt.SchemaRecord) -> str:
+    """Return a schema's text, checked: UTF-8, and (ros2msg) parsed as the decoder will."""
+    try:
+        text = schema.data.decode('utf-8')
+    except UnicodeDecodeError:
+        raise UnknownMessageTypeError(
+            f"{path}: schema '{schema.name}' is not UTF-8 text") from None
+    if schema.encoding == 'ros2msg':
+        from mcap_ros2._dynamic import generate_dynamic
+        try:
+            # The vendored parser also prints its complaint; the error below says it once.
+            with contextlib.redirect_stderr(io.StringIO()):
+                parsed = generate_dynamic(schema.name, text)
+        except Exception as exc:  # the vendored parser raises its own error classes
+            raise UnknownMessageTypeError(
+                f"{path}: schema '{schema.name}' does not parse: {type(exc).__name__}: "
+                f"{str(exc).splitlines()[0] if str(exc) else ''}") from None
+        if schema.name not in parsed:
+            raise UnknownMessageTypeError(
+                f"{path}: schema '{schema.name}' does not define {schema.name}")
+    return text
 
 
 def _linear_messages(summary: McapSummary, topics: list[str] | None, start_ns: int | None,
@@ -431,18 +484,24 @@ def _indexed_messages(summary: McapSummary, topics: list[str] | None, start_ns: 
 
 
 def _open_chunk(stream: IO[bytes], index, path: pathlib.Path) -> memoryview:
-    stream.seek(index.chunk_start_offset)
+    at = index.chunk_start_offset
+    stream.seek(at)
     data = stream.read(index.chunk_length)
-    if len(data) != index.chunk_length or data[0] != fmt.Op.CHUNK:
-        raise BagError(f'{path}: chunk index points past the file or at no chunk')
-    return memoryview(fmt.chunk_records(fmt.parse_chunk(memoryview(data)[9:])))
+    if len(data) != index.chunk_length or len(data) < 9 or data[0] != fmt.Op.CHUNK:
+        raise BagError(f'{path}: chunk index points past the file or at no chunk (byte {at})')
+    try:
+        return memoryview(fmt.chunk_records(fmt.parse_chunk(memoryview(data)[9:])))
+    except BagError as exc:
+        raise BagError(f'{path}: chunk at byte {at}: {exc} (run: info --verify {path})') \
+            from None
 
 
 def _read_message_index(stream: IO[bytes], offset: int) -> Iterator[tuple[int, int]]:
     stream.seek(offset)
     head = stream.read(15)
     if len(head) != 15 or head[0] != fmt.Op.MESSAGE_INDEX:
-        raise BagError('message index offset points at no message index')
+        raise BagError(f'{getattr(stream, "name", "?")}: message index offset {offset} points '
+                       'at no message index')
     size = int.from_bytes(head[11:15], 'little')
     return struct.iter_unpack('<QQ', stream.read(size))
 

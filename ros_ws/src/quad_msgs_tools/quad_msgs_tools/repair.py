@@ -159,19 +159,6 @@ def _summary(view: memoryview, start: int, out: Salvage) -> tuple[int, dict, dic
     return footer.summary_start, schemas, channels
 
 
-def _record_problem(view: memoryview, pos: int, limit: int) -> tuple[str | None, int, int]:
-    """Return (why the record at pos is unusable or None, its opcode, its end)."""
-    if pos + 9 > limit:
-        return 'record header cut off', 0, limit
-    op, length = fmt._RECORD_HEAD.unpack_from(view, pos)
-    if op == 0:
-        return 'zero bytes where a record should start', op, limit
-    end = pos + 9 + length
-    if end > limit:
-        return f'record cut off ({length} bytes announced, {limit - pos - 9} left)', op, limit
-    return None, op, end
-
-
 def salvage_file(path: str | os.PathLike) -> Salvage:
     """
     Read every usable record of an MCAP file, skipping damaged stretches.
@@ -197,7 +184,7 @@ def salvage_file(path: str | os.PathLike) -> Salvage:
     limit, summary_schemas, summary_channels = _summary(view, start, out)
     pos = start
     while pos < limit:
-        why, op, end = _record_problem(view, pos, limit)
+        why, op, end = fmt.frame(view, pos, limit)
         if why is None and op == fmt.Op.FOOTER:
             break
         records = None

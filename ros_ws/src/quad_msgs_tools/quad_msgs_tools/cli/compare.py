@@ -41,6 +41,26 @@ def _progress(index: int, count: int, label: str, fraction: float) -> None:
         print(file=sys.stderr, flush=True)
 
 
+def _records(bags: list[str]) -> dict:
+    """Read the bags; any failure is one line naming the bag it came from."""
+    current = []
+
+    def each():
+        for bag in bags:
+            current[:] = [bag]
+            yield bag
+
+    try:
+        return records_from_bags(each())
+    except BagError as exc:
+        raise ValueError(str(exc)) from None
+    except OSError as exc:
+        raise ValueError(f'{exc.filename or current[0]}: {exc.strerror or exc}') from None
+    except Exception as exc:  # decoding a damaged message: mcap_ros2, numpy, struct
+        raise ValueError(f'{current[0]}: cannot read its messages ({type(exc).__name__}: '
+                         f'{exc})') from None
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
 
@@ -51,10 +71,7 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError('nothing to compare: give bags or --offline')
         if args.bags:
             out = check_output_dir(args.out)
-            try:
-                records = records_from_bags(args.bags)
-            except BagError as exc:
-                raise ValueError(str(exc)) from None
+            records = _records(args.bags)
         else:
             # Every input is checked before the first run, so a typo costs no simulation time.
             configs = offline_configs(parse_gaits(args.gaits), model=args.model,
