@@ -4,7 +4,9 @@ Every bag tool on hostile bags: one line naming the file, a non-zero exit, never
 The bags are built in tmp_path from a small good bag written with the project's writer
 (/joint_states and /a, several chunks), then damaged: corrupt schema text, a flipped bit in
 the summary or in a chunk, a cut, random bytes, an empty file, a folder without .mcap, an
-unreadable file, a zero-length chunk, a garbage metadata.yaml, one naming missing files.
+unreadable file, a zero-length chunk, a garbage metadata.yaml, one naming missing files, one
+listing a file twice, one with a start time past the calendar, two unrelated recordings in
+one folder.
 """
 
 import os
@@ -122,6 +124,23 @@ def make(kind: str, root: pathlib.Path) -> tuple[pathlib.Path, str]:
         crc_start = summary_start
         crc = zlib.crc32(bytes(data[crc_start:at + 9 + 16]))
         data[at + 9 + 16:at + 9 + 20] = struct.pack('<I', crc)
+    elif kind == 'two_recordings':
+        (bag / 'metadata.yaml').unlink()
+        good_bag(root / 'other')
+        file.rename(bag / 'first.mcap')
+        (root / 'other' / 'other_0.mcap').rename(bag / 'second.mcap')
+        return bag, NAME
+    elif kind == 'metadata_lists_a_file_twice':
+        meta = (bag / 'metadata.yaml').read_text()
+        (bag / 'metadata.yaml').write_text(meta.replace(
+            f'- {NAME}_0.mcap', f'- {NAME}_0.mcap\n  - {NAME}_0.mcap'))
+        return bag, 'metadata.yaml'
+    elif kind == 'absurd_start_time':
+        meta = (bag / 'metadata.yaml').read_text()
+        (bag / 'metadata.yaml').write_text(meta.replace(
+            'nanoseconds_since_epoch: 1000000000', 'nanoseconds_since_epoch: 10000000000000000000'
+            '0000', 1))
+        return bag, 'metadata.yaml'
     elif kind == 'no_mcap':
         file.unlink()
         (bag / 'metadata.yaml').unlink()
@@ -154,7 +173,11 @@ MATRIX = {
     'zero_length_chunk': ('ok', 'error', 'ok', 'error', 'error'),
     'garbage_metadata': ('error', 'error', 'ok', 'error', 'error'),
     'metadata_names_missing_files': ('error', 'error', 'ok', 'error', 'error'),
+    'two_recordings': ('error',) * 5,
+    'metadata_lists_a_file_twice': ('error', 'error', 'ok', 'error', 'error'),
+    'absurd_start_time': ('ok', 'error', 'ok', 'ok', 'error'),
 }
+READABLE_FOR_COMPARE = {('absurd_start_time', 'compare')}
 # Replaying a bag that opens starts DDS (then fails, or plays, mid-way).
 DDS = {(k, 'play') for k, row in MATRIX.items() if row[0] == 'ok'}
 
@@ -174,6 +197,8 @@ def cases():
     for kind in sorted(MATRIX):
         for i, name in enumerate(TOOLS):
             marks = [pytest.mark.dds] if (kind, name) in DDS else []
+            if name == 'compare':
+                marks.append(pytest.mark.slow)    # it imports the engine and its plots
             if kind == 'unreadable':
                 marks.append(pytest.mark.skipif(os.geteuid() == 0,
                                                 reason='root reads unreadable files'))
@@ -193,12 +218,16 @@ def test_hostile_bag(tmp_path, kind, name, expected):
         return
     assert result.returncode != 0, result.stdout
     errors = [line for line in result.stderr.splitlines() if ': error: ' in line]
-    assert errors and named in errors[0], result.stderr
+    # compare reads a bag that opens fine to the end, then says the run (the bag) lacks the
+    # energy topic the metrics need: that names the bag, not the damaged metadata.
+    assert errors and (named in errors[0] or (kind, name) in READABLE_FOR_COMPARE
+                       and f'run {NAME}: its record lacks' in errors[0]), result.stderr
     assert all(named in line or NAME in line for line in errors), result.stderr
     if name != 'verify':
         assert len(result.stderr.splitlines()) == 1, result.stderr
 
 
+@pytest.mark.slow
 def test_the_good_bag_passes_info_verify_and_repair(tmp_path):
     good_bag(tmp_path / NAME)
     for name in ('info', 'verify', 'repair'):
@@ -212,3 +241,29 @@ def test_the_good_bag_passes_info_verify_and_repair(tmp_path):
     result = subprocess.run(command('compare', tmp_path / NAME, tmp_path), capture_output=True,
                             text=True, timeout=120, env=ros_env(DOMAIN))
     assert result.returncode == 2 and f'run {NAME}: its record lacks' in result.stderr
+
+
+def test_repair_says_on_stderr_what_it_kept_and_dropped(tmp_path):
+    path, _ = make('corrupt_chunk', tmp_path)
+    result = subprocess.run(command('repair', path, tmp_path), capture_output=True, text=True,
+                            timeout=60, env=ros_env(DOMAIN))
+    assert result.returncode == 0, result.stderr
+    [line] = result.stderr.splitlines()
+    assert line.startswith(f'repair: warning: {path / (NAME + "_0.mcap")}: kept 3 chunks '
+                           '(15 messages); dropped ')
+    assert 'the summary lists 4 chunks and 20 messages: 1 chunks and 5 messages lost' in line
+    assert 'repaired' in result.stdout
+
+
+def test_repair_refuses_two_recordings_listing_them(tmp_path):
+    path, _ = make('two_recordings', tmp_path)
+    result = subprocess.run(command('repair', path, tmp_path), capture_output=True, text=True,
+                            timeout=60, env=ros_env(DOMAIN))
+    assert result.returncode == 2 and result.stderr.count('\n') == 1
+    assert '2 .mcap files (first.mcap, second.mcap) and no metadata.yaml' in result.stderr
+    named = subprocess.run(tool('repair', path / 'second.mcap', '-o', tmp_path / 'one'),
+                           capture_output=True, text=True, timeout=60, env=ros_env(DOMAIN))
+    assert named.returncode == 0, named.stderr
+    verify = subprocess.run(command('verify', tmp_path / 'one', tmp_path), capture_output=True,
+                            text=True, timeout=60, env=ros_env(DOMAIN))
+    assert verify.returncode == 0 and ', 20 messages;' in verify.stdout

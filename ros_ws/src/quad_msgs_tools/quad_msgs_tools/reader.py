@@ -309,6 +309,10 @@ class BagReader:
             if not self.metadata.relative_file_paths:
                 raise MetadataError(f'{self.path / METADATA_FILE}: lists no storage files')
             files = []
+            twice = sorted({r for r in self.metadata.relative_file_paths
+                            if self.metadata.relative_file_paths.count(r) > 1})
+            if twice:
+                raise MetadataError(f'{self.path / METADATA_FILE}: lists {twice[0]} twice')
             for rel in self.metadata.relative_file_paths:
                 file = self.path / rel
                 if not file.is_file():
@@ -515,7 +519,10 @@ def _human_size(n: int) -> str:
 
 
 def _stamp(ns: int) -> str:
-    when = datetime.datetime.fromtimestamp(ns / 1e9, tz=datetime.timezone.utc)
+    try:
+        when = datetime.datetime.fromtimestamp(ns / 1e9, tz=datetime.timezone.utc)
+    except (ValueError, OverflowError, OSError):
+        return f'out of calendar range ({ns / 1e9:.9f})'
     return f'{when:%b %d %Y %H:%M:%S}.{ns // 1_000_000 % 1000:03d} UTC ({ns / 1e9:.9f})'
 
 

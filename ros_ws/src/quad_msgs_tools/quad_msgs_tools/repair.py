@@ -332,7 +332,8 @@ def _bag_files(bag_dir: pathlib.Path) -> tuple[list[pathlib.Path], BagMetadata |
         pass
     found = _mcap_files(bag_dir)
     if old is not None:
-        listed = [bag_dir / r for r in old.relative_file_paths if (bag_dir / r).is_file()]
+        listed = list(dict.fromkeys(bag_dir / r for r in old.relative_file_paths
+                                    if (bag_dir / r).is_file()))
         extra = [p for p in found if p not in listed]
         if listed and extra and not _one_recording(listed + extra):
             foreign = [p.name for p in extra if not _one_recording(listed + [p])]
@@ -340,7 +341,8 @@ def _bag_files(bag_dir: pathlib.Path) -> tuple[list[pathlib.Path], BagMetadata |
                 raise BagError(
                     f'{bag_dir}: {", ".join(foreign)} not part of the bag {METADATA_FILE} '
                     f'describes; repair it alone: repair {bag_dir / foreign[0]} -o NEW_DIR')
-        return (listed + extra if listed else found), old
+        if listed:
+            return listed + extra, old
     if len(found) > 1 and not _one_recording(found):
         raise BagError(
             f'{bag_dir}: {len(found)} .mcap files ({", ".join(p.name for p in found)}) and no '

@@ -323,7 +323,9 @@ def verify_bag(path: str | os.PathLike) -> BagCheck:
         if meta is not None:
             files = []
             for rel in meta.relative_file_paths:
-                if (path / rel).is_file():
+                if path / rel in files:
+                    problems.append(f'{path / METADATA_FILE}: lists {rel} twice')
+                elif (path / rel).is_file():
                     files.append(path / rel)
                 else:
                     problems.append(f'{path / rel}: listed in {METADATA_FILE} but missing')
