@@ -346,6 +346,25 @@ def test_lost_channel_record_without_summary_is_reported(tmp_path):
     assert '6 messages of channel 2 not kept: its channel record was lost' in line
 
 
+def test_lost_schema_is_taken_from_another_file_of_the_bag(tmp_path):
+    bag = tmp_path / 'split'
+    with BagWriter(bag, fsync=False, max_file_duration_ns=50) as w:
+        w.add_topic(TopicMetadata('/a', 'std_msgs/msg/String'))
+        for t in range(0, 100, 10):
+            w.write('/a', cdr_string(str(t)), t)
+    second = bag / 'split_1.mcap'
+    data = bytearray(second.read_bytes())
+    at = bytes(data).index(b'std_msgs/msg/String')   # the data section's schema record
+    data[at - 4] ^= 0x02                             # its name's length: it no longer adds up
+    data[-8 - 1] ^= 0x01                             # and the summary's CRC fails
+    second.write_bytes(bytes(data))
+    s = salvage_file(second)
+    assert not s.schemas and 'summary CRC mismatch: summary not used' in s.recovered
+    report = repair_bag(bag, output=tmp_path / 'out')
+    assert [t for t, _, _ in read_independently(tmp_path / 'out')] == list(range(0, 100, 10))
+    assert 'schema of /a taken from split_0.mcap' in report.warnings()[0]
+
+
 def two_recordings(tmp_path):
     folder = tmp_path / 'mixed'
     a, _ = write_unfinished(tmp_path / 'one', n=8, per_chunk=4)

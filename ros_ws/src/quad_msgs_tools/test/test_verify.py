@@ -145,3 +145,19 @@ def test_info_says_what_it_checked(tmp_path, capsys, verify):
         return
     assert status == 1 and 'verified' not in out
     assert err.splitlines()[0].startswith(f'info: error: {path}: bytes {start}-')
+
+
+def test_data_section_crc_is_checked_where_stored(tmp_path):
+    [path] = bag_with_chunks(tmp_path / 'bag')
+    data = bytearray(path.read_bytes())
+    summary_start = struct.unpack_from('<Q', data, len(data) - 8 - 29 + 9)[0]
+    data_end = summary_start - 13
+    assert data[data_end] == 0x0F
+    data[data_end + 9:data_end + 13] = struct.pack('<I', zlib.crc32(bytes(data[:data_end])))
+    path.write_bytes(bytes(data))
+    assert verify_bag(path).lines() == []
+    library = data.index(b'quad_msgs_tools')      # the header's library string
+    data[library] ^= 0x20
+    path.write_bytes(bytes(data))
+    assert verify_bag(path).lines() == [
+        f'{path}: data section CRC mismatch (data end record at byte {data_end})']
