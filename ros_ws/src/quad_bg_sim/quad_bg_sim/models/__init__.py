@@ -14,7 +14,7 @@ from typing import Callable, Mapping
 import sympy as sp
 
 from .legs import add_two_link_leg, JointParts
-from .parameters import load_table, merge_tables, ParameterError
+from .parameters import check_parameters, load_table, merge_tables, ParameterError
 from .planar import build_planar
 from .spatial import build_spatial, QUAD3D_LEGS
 from ..bondgraph import BondGraph
@@ -164,20 +164,38 @@ MODELS: dict[str, tuple[Callable[[Mapping[str, float]], Model], tuple[str, ...]]
 }
 
 
+def model_parameter_names(model_id: str) -> frozenset[str]:
+    """Return the names of the parameters of a model: those of its own tables."""
+    names: set[str] = set()
+    for table in MODELS[model_id][1]:
+        names.update(load_table(table))
+    return frozenset(names)
+
+
 def build_model(model_id: str, tables: tuple[str | Path, ...] | None = None,
-                overrides: Mapping[str, float] | None = None) -> Model:
+                overrides: Mapping[str, float] | None = None,
+                overrides_source: str = '--set') -> Model:
     """
     Build a thesis model.
 
-    :param tables: parameter files replacing the model's default tables.
+    :param tables: parameter files replacing the model's default tables; they may name only
+        the parameters of the model's own tables.
     :param overrides: single values replacing table values (names must exist).
-    :raises ValueError: unknown model id; :class:`ParameterError` for bad parameters.
+    :param overrides_source: where the overrides come from (``--set``, a node parameter), for
+        the messages.
+    :raises ValueError: unknown model id; :class:`ParameterError` for bad parameters (unknown
+        name, value outside its physical range), naming the file or the override source.
     """
     if model_id not in MODELS:
         raise ValueError(f"unknown model '{model_id}' (valid: {', '.join(MODELS)})")
     builder, default_tables = MODELS[model_id]
     names = tuple(str(t) for t in (tables or default_tables))
-    params = merge_tables(*(load_table(t) for t in names), overrides=overrides)
+    loaded = [load_table(t) for t in names]
+    if tables:
+        known = model_parameter_names(model_id)
+        for name, table in zip(names, loaded):
+            check_parameters(table, f'{name} (model {model_id})', known)
+    params = merge_tables(*loaded, overrides=overrides, overrides_source=overrides_source)
     try:
         model = builder(params)
     except KeyError as exc:
@@ -188,4 +206,4 @@ def build_model(model_id: str, tables: tuple[str | Path, ...] | None = None,
     return model
 
 
-__all__ = ['build_model', 'Model', 'MODELS', 'ParameterError']
+__all__ = ['build_model', 'Model', 'model_parameter_names', 'MODELS', 'ParameterError']
