@@ -10,10 +10,14 @@ electrical energy of each motor drive (``drive_<joint>``), the motors' mechanica
 stored energy's integral (``storage``).
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
+
+# The per-sample arrays of a RunRecord, in field order.
+SAMPLE_FIELDS = ('t', 'theta', 'omega', 'reference', 'currents', 'body', 'stance', 'slip',
+                 'energies', 'stored', 'residual')
 
 
 @dataclass
@@ -46,6 +50,12 @@ class RunRecord:
     residual: np.ndarray
     meta: dict[str, Any] = field(default_factory=dict)
 
+    @staticmethod
+    def bytes_per_sample(model, power_names: tuple[str, ...]) -> int:
+        """Memory one sample takes, bytes (float64 arrays, a bool per leg)."""
+        nj, nl = len(model.joints), len(model.legs) if model.walking else 0
+        return 8 * (1 + 4 * nj + 6 + nl + len(power_names) + 2) + nl
+
     @classmethod
     def empty(cls, model, gait: str | None, n: int, power_names: tuple[str, ...]) -> 'RunRecord':
         """Preallocate ``n`` samples for a :class:`~quad_bg_sim.models.Model`."""
@@ -77,6 +87,27 @@ class RunRecord:
             self.stance[k] = [plant.contacts[leg].stance for leg in self.legs]
             traction = plant.traction()
             self.slip[k] = [np.hypot(traction[leg][2], traction[leg][3]) for leg in self.legs]
+
+    def part(self, start: int, stop: int) -> 'RunRecord':
+        """Return samples ``start:stop`` as a record of their own (copies; meta shared)."""
+        return replace(self, **{name: getattr(self, name)[start:stop].copy()
+                                for name in SAMPLE_FIELDS})
+
+    def resized(self, n: int) -> 'RunRecord':
+        """Return a copy with ``n`` samples (truncated, or padded with zeros)."""
+        out = {}
+        for name in SAMPLE_FIELDS:
+            a = getattr(self, name)
+            b = np.zeros((n,) + a.shape[1:], dtype=a.dtype)
+            m = min(n, len(a))
+            b[:m] = a[:m]
+            out[name] = b
+        return replace(self, meta=dict(self.meta), **out)
+
+    def copy_into(self, k: int, piece: 'RunRecord', n: int) -> None:
+        """Store the first ``n`` samples of ``piece`` as samples ``k`` .. ``k + n - 1``."""
+        for name in SAMPLE_FIELDS:
+            getattr(self, name)[k:k + n] = getattr(piece, name)[:n]
 
     def energy(self, group: str) -> np.ndarray:
         """Cumulative energy [J] of one group over the samples."""

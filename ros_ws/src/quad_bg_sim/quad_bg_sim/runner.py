@@ -8,18 +8,30 @@ record, bit for bit.
 """
 
 from dataclasses import dataclass, field
+from functools import lru_cache
+import math
+import os
 import time
-from typing import Callable, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
+import yaml
 
 from quad_gait.gaits import Gait, load_gaits
 from quad_gait.servo import JointServo, load_servo
 
 from .bondgraph.integrate import DEFAULT_METHOD
+from .config import config_path
+from .metrics import MetricsAccumulator
 from .models import build_model, Model
 from .plant import Plant
 from .record import RunRecord
+
+STEP_LIMITS_FILE = 'step_limits.yaml'
+# Samples the runner holds before it hands them to the metrics (and to the kept record).
+CHUNK_SAMPLES = 5000
+# The run record may take at most this fraction of the memory available at start-up.
+MEMORY_FRACTION = 0.5
 
 # quad3d: the thesis ran its 3D model with the pace only (MODEL.md §9).
 DEFAULT_GAIT = {'leg': 'swing', 'biped_single': 'walk', 'biped': 'walk', 'quad': 'trot',
@@ -40,6 +52,8 @@ class RunConfig:
     :param mirrored: run the gait with left and right legs exchanged.
     :param native: step on the model's C kernel where there is one (False: the Python
         programs; the results agree to rounding).
+    :param record_duration: simulated seconds kept in the returned record (None: the whole
+        run); the metrics of :func:`run_streamed` cover the whole run either way.
     """
 
     model: str = 'leg'
@@ -56,16 +70,146 @@ class RunConfig:
     # Integrator options (``rtol``/``atol`` of the reference methods, ``autonomous``, ...).
     solver_options: dict[str, object] = field(default_factory=dict)
     native: bool = True
+    record_duration: float | None = None
 
     def __post_init__(self) -> None:
         for name in ('duration', 'physics_step', 'control_period'):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
                 raise ValueError(f'{name} must be a positive number of seconds, got {value!r}')
+        kept = self.record_duration
+        if kept is not None and not (isinstance(kept, (int, float)) and np.isfinite(kept)
+                                     and kept >= 0):
+            raise ValueError(f'record_duration must be a number of seconds >= 0, got {kept!r}')
         ratio = self.control_period / self.physics_step
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             raise ValueError(f'control_period {self.control_period} s must be a whole number of'
                              f' physics steps ({self.physics_step} s)')
+
+
+@dataclass(frozen=True)
+class StepLimits:
+    """
+    A model's measured step limits (config/step_limits.yaml explains how they were measured).
+
+    :param max_physics_step: largest stable physics step, s.
+    :param max_control_period: largest stable control (publish) period, s.
+    :param accurate_physics_step: largest step whose energy-balance error stays within
+        ``energy_tolerance``, s.
+    :param energy_tolerance: the accuracy tolerance of the energy balance (relative).
+    :param min_physics_step: the smallest step accepted, s.
+    """
+
+    model: str
+    max_physics_step: float
+    max_control_period: float
+    accurate_physics_step: float
+    energy_tolerance: float
+    min_physics_step: float
+
+
+@lru_cache(maxsize=8)
+def step_limits(model_id: str, path: str | None = None) -> StepLimits:
+    """
+    Return the step limits of ``model_id`` from config/step_limits.yaml (or ``path``).
+
+    :raises ValueError: the file is unreadable or has no valid entry for the model.
+    """
+    p = path or str(config_path(STEP_LIMITS_FILE))
+    try:
+        with open(p) as stream:
+            doc = yaml.safe_load(stream)
+        entry = doc['models'][model_id]
+        return StepLimits(model_id, float(entry['max_physics_step']),
+                          float(entry['max_control_period']),
+                          float(entry['accurate_physics_step']),
+                          float(doc['energy_tolerance']), float(doc['min_physics_step']))
+    except OSError as exc:
+        raise ValueError(f'{p}: cannot read ({exc.strerror})') from None
+    except (yaml.YAMLError, KeyError, TypeError, ValueError):
+        raise ValueError(f'{p}: no valid step limits for model {model_id!r}') from None
+
+
+def check_steps(model_id: str, physics_step: float, control_period: float,
+                step_name: str = 'physics_step', period_name: str = 'control_period') -> None:
+    """
+    Refuse a physics step or control period outside the model's stable range.
+
+    :param step_name: how the user names the step (``--step``), for the message.
+    :param period_name: how the user names the control period, for the message.
+    :raises ValueError: one line naming the option, the value and the limit.
+    """
+    lim = step_limits(model_id)
+    where = f'config/{STEP_LIMITS_FILE}'
+    if physics_step > lim.max_physics_step * (1 + 1e-9):
+        raise ValueError(f'{step_name}: physics step {physics_step:g} s is above the largest '
+                         f"stable step of model '{model_id}', {lim.max_physics_step:g} s"
+                         f' ({where})')
+    if physics_step < lim.min_physics_step * (1 - 1e-9):
+        raise ValueError(f'{step_name}: physics step {physics_step:g} s is below the smallest'
+                         f' step, {lim.min_physics_step:g} s ({where})')
+    if control_period > lim.max_control_period * (1 + 1e-9):
+        raise ValueError(f'{period_name}: control period {control_period:g} s is above the '
+                         f"largest stable control period of model '{model_id}', "
+                         f'{lim.max_control_period:g} s ({where})')
+
+
+def accuracy_warning(model_id: str, physics_step: float,
+                     energy_balance_rel: float | None) -> str | None:
+    """
+    Return a warning when a run's accuracy is poor (else None).
+
+    Poor: the step is above the model's accurate step, or the measured energy-balance error
+    is above the tolerance. The text starts with ``warning:`` and gives the measured error
+    (``energy_balance_rel`` None: not measured yet, a warning on the step alone).
+    """
+    lim = step_limits(model_id)
+    over_step = physics_step > lim.accurate_physics_step * (1 + 1e-9)
+    step_text = (f'the physics step {physics_step:g} s is above the accurate step of model '
+                 f"'{model_id}', {lim.accurate_physics_step:g} s (config/{STEP_LIMITS_FILE})")
+    error = energy_balance_rel
+    if error is None:
+        return (f'warning: {step_text}: expect an energy-balance error above '
+                f'{lim.energy_tolerance:g} (measured when the run ends)') if over_step else None
+    if not math.isfinite(error):
+        return f'warning: energy-balance error {error}: the results are not accurate'
+    if not over_step and error <= lim.energy_tolerance:
+        return None
+    why = step_text if over_step else f'physics step {physics_step:g} s'
+    return (f'warning: energy-balance error {error:.2g} (tolerance {lim.energy_tolerance:g});'
+            f' {why}: the results are not accurate, use a smaller step')
+
+
+def memory_available() -> int | None:
+    """Return the memory available now, bytes (MemAvailable of /proc/meminfo), or None."""
+    try:
+        with open('/proc/meminfo') as stream:
+            for line in stream:
+                if line.startswith('MemAvailable:'):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf('SC_AVPHYS_PAGES') * os.sysconf('SC_PAGE_SIZE')
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def check_record_fits(kept_samples: int, bytes_per_sample: int, what: str,
+                      available: int | None = None) -> None:
+    """
+    Refuse a run whose record would not fit in memory.
+
+    :param what: the option or setting that decides the record's length, for the message.
+    :raises ValueError: one line with the memory needed and available.
+    """
+    needed = kept_samples * bytes_per_sample
+    available = memory_available() if available is None else available
+    if available is not None and needed > MEMORY_FRACTION * available:
+        raise ValueError(f'{what}: the run record would take {needed / 1e9:.3g} GB '
+                         f'({kept_samples} samples), more than half of the '
+                         f'{available / 1e9:.3g} GB of memory available: keep fewer seconds '
+                         'in the record')
 
 
 def resolve_gait(model: Model, name: str | None, gait_file: str | None = None,
@@ -107,24 +251,71 @@ def run(config: RunConfig, progress: Callable[[float], None] | None = None) -> R
     """
     Simulate ``config`` and return the sampled record (one sample per control period).
 
+    The record holds ``config.record_duration`` seconds (None: the whole run).
+
     :param progress: called with the fraction done, about every simulated second.
     """
+    return run_streamed(config, progress)[0]
+
+
+def run_streamed(config: RunConfig, progress: Callable[[float], None] | None = None,
+                 step_names: tuple[str, str] = ('physics_step', 'control_period'),
+                 record_name: str = 'record_duration') -> tuple[RunRecord, dict[str, Any]]:
+    """
+    Simulate ``config``; return the record (up to ``record_duration``) and the run metrics.
+
+    The samples are handed to the metrics in chunks, so the metrics cover the whole run
+    whatever the record keeps; a record cut short says so in ``meta['record_truncated']``.
+    Before anything runs, the step and control period are checked against the model's stable
+    range and the record against the memory available.
+
+    :param step_names: how the user names the step and the control period, for messages.
+    :param record_name: how the user names the record's length, for messages.
+    :raises ValueError: a step or period outside the model's stable range, a record that does
+        not fit in memory (one line each).
+    """
+    check_steps(config.model, config.physics_step, config.control_period, *step_names)
     model = build_model(config.model, config.tables, config.overrides)
     gait = resolve_gait(model, config.gait, config.gait_file, config.mirrored)
     controller = make_controller(model, gait, config.servo_file)
+    n_sub = int(round(config.control_period / config.physics_step))
+    n_control = int(round(config.duration / config.control_period))
+    n_total = n_control + 1
+    if config.record_duration is None:
+        n_kept, what = n_total, f'duration {config.duration:g} s'
+    else:
+        n_kept = min(n_total, int(round(config.record_duration / config.control_period)) + 1)
+        what = f'{record_name} {config.record_duration:g} s'
     start = controller.gait.reference(0.0, model.joints)[0]
     plant = Plant(model, step=config.physics_step, method=config.method, initial_angles=start,
                   solver_options=config.solver_options, native=config.native)
-    n_sub = int(round(config.control_period / config.physics_step))
-    n_control = int(round(config.duration / config.control_period))
-    record = RunRecord.empty(model, gait.name if model.walking else None, n_control + 1,
-                             plant.power_names)
+    per_sample = RunRecord.bytes_per_sample(model, plant.power_names)
+    check_record_fits(n_kept + min(n_total, CHUNK_SAMPLES), per_sample, what)
+    gait_name = gait.name if model.walking else None
+    chunk = RunRecord.empty(model, gait_name, min(n_total, CHUNK_SAMPLES), plant.power_names)
+    # The kept record grows as it fills (a pre-allocated one could not be refused in time).
+    record = RunRecord.empty(model, gait_name, min(n_kept, CHUNK_SAMPLES), plant.power_names)
     record.meta.update({'duration_s': config.duration, 'physics_step_s': config.physics_step,
                         'control_period_s': config.control_period, 'method': config.method,
                         'mirrored': config.mirrored, 'gait_description': gait.describe()})
+    metrics = MetricsAccumulator()
+    kept = 0
+
+    def flush(n: int) -> None:
+        nonlocal record, kept
+        piece = chunk if n == len(chunk.t) else chunk.part(0, n)
+        metrics.add(piece)
+        take = min(n, n_kept - kept)
+        if take > 0:
+            if kept + take > len(record.t):
+                record = record.resized(min(n_kept, max(2 * len(record.t), kept + take)))
+            record.copy_into(kept, chunk, take)
+            kept += take
+
     wall = time.perf_counter()
     every = max(1, int(round(1.0 / config.control_period)))
-    for k in range(n_control + 1):
+    filled = 0
+    for k in range(n_total):
         # The control instants are exact multiples of the period, as the nodes' nanosecond
         # stamps are: the plant's own t is a float sum of steps, and a schedule evaluated a
         # rounding error before a step boundary would take the previous step's end (the
@@ -132,15 +323,29 @@ def run(config: RunConfig, progress: Callable[[float], None] | None = None) -> R
         t = round(k * config.control_period, 9)
         theta, omega = plant.joint_positions(), plant.joint_velocities()
         ref, currents = controller.command(t, theta, omega)
-        record.sample(k, plant, ref, currents, t)
+        chunk.sample(filled, plant, ref, currents, t)
+        filled += 1
+        if filled == len(chunk.t):
+            flush(filled)
+            filled = 0
         if k == n_control:
             break
         plant.set_currents(currents)
         plant.step(n_sub)
         if progress is not None and (k + 1) % every == 0:
             progress((k + 1) / n_control)
+    if filled:
+        flush(filled)
+    if kept < len(record.t):
+        record = record.resized(kept)
     record.meta['wall_s'] = time.perf_counter() - wall
-    return record
+    record.meta['record_truncated'] = kept < n_total
+    result = metrics.result(record.meta['wall_s'])
+    if kept < n_total:
+        result['record_truncated'] = {
+            'record_duration_s': config.record_duration, 'samples_kept': kept,
+            'samples_run': n_total}
+    return record, result
 
 
 def run_many(configs: Mapping[str, RunConfig],

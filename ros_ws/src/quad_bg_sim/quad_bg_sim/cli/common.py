@@ -1,6 +1,8 @@
 """What every command-line entry point shares: one-line errors instead of tracebacks."""
 
 import argparse
+import os
+from pathlib import Path
 import sys
 from typing import Callable, NoReturn
 
@@ -47,3 +49,36 @@ def parse_assignments(items: list[str]) -> dict[str, float]:
         except ValueError:
             raise ValueError(f"--set '{item}': expected NAME=NUMBER") from None
     return out
+
+
+def check_writable(path: str | os.PathLike, what: str) -> Path:
+    """
+    Check, before any work, that a file can be written at ``path``; return the path.
+
+    The folders above it are created (the writer would create them anyway); a file that did
+    not exist is removed again after the probe.
+
+    :param what: the option or parameter naming the file (``--plot``, ``parameter
+        metrics_file``), for the message.
+    :raises ValueError: one line naming the option, the path and the reason.
+    """
+    p = Path(path)
+    if str(path) == '':
+        raise ValueError(f'{what}: empty path')
+    if p.is_dir():
+        raise ValueError(f'{what}: {p} is a directory, not a file')
+    folder = p.parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    if not folder.is_dir():
+        raise ValueError(f'{what}: cannot write {p} ({folder} is a file, not a folder)')
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+        existed = p.exists()
+        with open(p, 'a'):
+            pass
+        if not existed:
+            p.unlink()
+    except OSError as exc:
+        raise ValueError(f'{what}: cannot write {p} ({exc.strerror or exc})') from None
+    return p

@@ -2,7 +2,7 @@
 
 import sys
 
-from .common import guarded, OneLineParser
+from .common import check_writable, guarded, OneLineParser
 from ..bondgraph.equations import derive
 from ..bondgraph.export import equations_latex, equations_text, write_dot
 from ..bondgraph.loader import load_graph
@@ -26,6 +26,8 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
 
     def body() -> int:
+        if args.dot:
+            check_writable(args.dot, '--dot')
         graph = load_graph(args.graph) if args.graph else build_model(args.model).graph
         eqs = derive(graph)
         sys.stdout.write(equations_latex(eqs) if args.latex else equations_text(eqs))

@@ -3,11 +3,13 @@
 import json
 import sys
 
-from .common import guarded, OneLineParser, parse_assignments
+from .common import check_writable, guarded, OneLineParser, parse_assignments
 from ..bondgraph.integrate import DEFAULT_METHOD, METHODS
-from ..metrics import compute_metrics
 from ..models import MODELS
-from ..runner import run, RunConfig
+from ..runner import accuracy_warning, run_streamed, RunConfig
+
+# s of simulated time kept in the run record (and plotted) by default: the sim node's default.
+RECORD_DURATION = 600.0
 
 
 def _parser() -> OneLineParser:
@@ -30,6 +32,9 @@ def _parser() -> OneLineParser:
     p.add_argument('--json', action='store_true', help='print one JSON object')
     p.add_argument('--plot', metavar='FILE.png', help='plot link angles with their references')
     p.add_argument('--quiet', action='store_true', help='no progress on stderr')
+    p.add_argument('--record-duration', type=float, default=RECORD_DURATION, metavar='S',
+                   help='simulated seconds kept in the run record for the plot; the metrics '
+                        f'cover the whole run ({RECORD_DURATION:g})')
     return p
 
 
@@ -37,20 +42,29 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
 
     def body() -> int:
+        if args.plot:
+            check_writable(args.plot, '--plot')
         config = RunConfig(model=args.model, gait=args.gait, duration=args.duration,
                            physics_step=args.step, control_period=args.control_period,
                            method=args.method, tables=tuple(args.params) if args.params else None,
-                           overrides=parse_assignments(args.set), mirrored=args.mirrored)
+                           overrides=parse_assignments(args.set), mirrored=args.mirrored,
+                           record_duration=args.record_duration)
 
         def progress(fraction: float) -> None:
             print(f'\rsimulate: {fraction * 100:5.1f} %', end='', file=sys.stderr, flush=True)
 
-        record = run(config, None if args.quiet else progress)
+        record, metrics = run_streamed(config, None if args.quiet else progress,
+                                       ('--step', '--control-period'), '--record-duration')
         if not args.quiet:
             print(file=sys.stderr)
             if record.walking:
                 print(record.meta['gait_description'], file=sys.stderr)
-        metrics = compute_metrics(record)
+        warning = accuracy_warning(args.model, args.step, metrics['energy_balance_rel'])
+        if warning:
+            print(f'simulate: {warning}', file=sys.stderr)
+        if record.meta.get('record_truncated') and (args.plot or not args.quiet):
+            print(f'simulate: note: the run record keeps the first {args.record_duration:g} s'
+                  ' (--record-duration); the metrics cover the whole run', file=sys.stderr)
         if args.plot:
             from ..plots import plot_joint_angles
             metrics['plot'] = str(plot_joint_angles(record, args.plot))
