@@ -96,18 +96,18 @@ from std_srvs.srv import SetBool, Trigger
 from visualization_msgs.msg import MarkerArray
 
 from quad_gait.gaits import load_gaits
-from quad_gait.nodes import (declare_parameters, ExecutorThread, fail, node_defaults,
+from quad_gait.nodes import (declare_parameters, ExecutorThread, fail, init_ros, node_defaults,
                              ParameterSpec, PumpedCallbackGroup, TopicPump)
 
 from .. import conversions as cv
 from ..bondgraph.integrate import METHODS
-from ..cli.common import parse_assignments, USER_ERRORS
+from ..cli.common import check_writable, parse_assignments, USER_ERRORS
 from ..config import config_path
 from ..metrics import compute_metrics
 from ..models import build_model, MODELS
 from ..plant import Plant
 from ..record import RunRecord
-from ..runner import DEFAULT_GAIT, resolve_gait
+from ..runner import accuracy_warning, check_steps, DEFAULT_GAIT, resolve_gait
 from ..urdf import urdf_from_model
 
 DEFAULTS_FILE = 'sim.yaml'
@@ -237,6 +237,8 @@ def settings_from(values: dict[str, Any]) -> SimSettings:
     if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
         raise ValueError(f'parameter publish_rate: {rate:g} Hz is not a whole number of physics'
                          f' steps ({step:g} s) per period (period {1.0 / rate:g} s)')
+    check_steps(values['model'], step, round(ratio) * step, 'parameter physics_step',
+                'parameter publish_rate')
     files = tuple(f for f in (values['params_files'] or ()) if f) or None
     try:
         overrides = parse_assignments([a for a in (values['parameter_overrides'] or ()) if a])
@@ -261,6 +263,37 @@ def settings_from(values: dict[str, Any]) -> SimSettings:
         record_duration=values['record_duration'])
 
 
+def energy_balance_error(node: 'SimNode') -> float | None:
+    """
+    Return the run's relative energy-balance error (the metrics' ``energy_balance_rel``).
+
+    From the run record when one is kept; otherwise from the plant's cumulative energies
+    (the drives' positive work, which needs the samples, left out of the throughput).
+    """
+    if node.recording and node.samples > 1:
+        return compute_metrics(node.run_record())['energy_balance_rel']
+    plant = node.plant
+    energies = dict(zip(plant.power_names, plant.energies))
+    net = sum(v for k, v in energies.items() if k.startswith('drive_'))
+    external = sum(v for k, v in energies.items() if k.startswith('source_'))
+    dissipated = [v for k, v in energies.items() if k.startswith('dissipated_')]
+    stored = plant.stored_energy() - plant.initial_energy
+    throughput = max(abs(net), abs(stored), sum(abs(v) for v in dissipated))
+    balance = net + external - stored - sum(dissipated)
+    return abs(balance) / throughput if throughput > 0 else 0.0
+
+
+def warn_accuracy(node: 'SimNode') -> None:
+    """Log a warning, when the run ends, if its measured energy-balance error is poor."""
+    try:
+        warning = accuracy_warning(node.model.name, node.settings.physics_step,
+                                   energy_balance_error(node))
+    except (ArithmeticError, ValueError) as exc:
+        warning = f'warning: energy balance not measured ({exc})'
+    if warning:
+        node.get_logger().warning(warning)
+
+
 def default_gait(model_id: str) -> str | None:
     """Return the model's default gait: the runner's, else the first gait listing the model."""
     if model_id in DEFAULT_GAIT:
@@ -276,7 +309,14 @@ class SimNode(Node):
         defaults = node_defaults(config_path(DEFAULTS_FILE), NODE_NAME)
         values = declare_parameters(self, SPECS, defaults)
         s = self.settings = settings_from(values)
-        model = self.model = build_model(s.model, s.params_files, s.overrides)
+        for name in ('metrics_file', 'record_file'):
+            if getattr(s, name):
+                check_writable(getattr(s, name), f'parameter {name}')
+        model = self.model = build_model(s.model, s.params_files, s.overrides,
+                                         'parameter parameter_overrides')
+        early = accuracy_warning(model.name, s.physics_step, None)
+        if early:
+            self.get_logger().warning(early)
         gait = resolve_gait(model, s.initial_gait or default_gait(model.name))
         if s.initial_angles is not None:
             if len(s.initial_angles) != len(model.joints):
@@ -767,7 +807,7 @@ class SimNode(Node):
 def main(argv: list[str] | None = None) -> int:
     """Run the simulator node until SIGINT/SIGTERM or the end of ``duration``."""
     sys.setswitchinterval(SWITCH_INTERVAL)
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    init_ros('sim', argv, NODE_NAME, SPECS, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     pump = None
     spinner = None
@@ -794,11 +834,13 @@ def main(argv: list[str] | None = None) -> int:
         node.join(5.0)
         code = 1 if 'physics_error' in node.stats or node.stats.get('gave_up') else 0
         node.write_files()
+        warn_accuracy(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         if node is not None:
             node.stop_event.set()
             node.join(5.0)
             node.write_files()
+            warn_accuracy(node)
     finally:
         if node is not None:
             node.pump.stop()

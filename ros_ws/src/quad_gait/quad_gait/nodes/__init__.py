@@ -20,8 +20,10 @@ import sys
 import threading
 from typing import Any, Mapping, NoReturn, Sequence
 
+
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
+import rclpy
 from rclpy.callback_groups import CallbackGroup
 from rclpy.exceptions import (InvalidHandle, InvalidParameterTypeException,
                               InvalidParameterValueException, ParameterException)
@@ -32,6 +34,7 @@ from rclpy.parameter import Parameter
 from rclpy.subscription import Subscription
 
 from quad_gait.config import load_yaml
+from quad_gait.params_files import check_params_files
 
 _TYPES = {
     'double': (Parameter.Type.DOUBLE, ParameterType.PARAMETER_DOUBLE),
@@ -165,6 +168,32 @@ def fail(prog: str, message: str, code: int = 2) -> NoReturn:
     """Print ``prog: error: message`` on stderr and exit (a start-up error, no traceback)."""
     print(f'{prog}: error: {message}', file=sys.stderr, flush=True)
     raise SystemExit(code)
+
+
+def init_ros(prog: str, argv: Sequence[str] | None, node_name: str,
+             specs: Sequence[ParameterSpec], **options: Any) -> None:
+    """
+    Check the ``--params-file`` files of ``argv`` for the node, then ``rclpy.init``.
+
+    A bad file (missing, not YAML, not a parameter file, a value of the wrong type or out of
+    range, an unknown name in the node's own section) is one ``prog: error:`` line and exit 2;
+    an unknown name in a wildcard section, a ``prog: warning:`` line (see
+    quad_gait.params_files). What rcl still refuses is one line too.
+
+    :param options: passed to ``rclpy.init`` (``signal_handler_options``).
+    """
+    args = list(sys.argv if argv is None else argv)
+    try:
+        for warning in check_params_files(args, node_name, specs):
+            print(f'{prog}: warning: {warning}', file=sys.stderr, flush=True)
+    except ValueError as exc:
+        fail(prog, str(exc))
+    try:
+        rclpy.init(args=argv, **options)
+    except _rclpy.RCLError as exc:
+        # rcl's message: "failed to initialize rcl: <reason>, at <file>:<line>, ...".
+        reason = str(exc).split(', at /', 1)[0].replace('\n', ' ').strip()
+        fail(prog, f'cannot start ROS: {reason}')
 
 
 class PumpedCallbackGroup(CallbackGroup):

@@ -36,7 +36,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 
 from quad_gait.config import config_path
 from quad_gait.gaits import Gait, load_gaits
-from quad_gait.nodes import (declare_parameters, ExecutorThread, fail, node_defaults,
+from quad_gait.nodes import (declare_parameters, ExecutorThread, fail, init_ros, node_defaults,
                              ParameterSpec, PumpedCallbackGroup, TopicPump)
 from quad_gait.servo import JointServo, load_servo, ServoGains
 
@@ -259,7 +259,7 @@ def _servo_joints(model: str, servo_file: str | None) -> tuple[str, ...]:
 
 def main(argv: list[str] | None = None, gait: str | None = None, prog: str = 'gait') -> int:
     """Run the gait node (``gait`` fixes the executable's gait)."""
-    rclpy.init(args=argv)
+    init_ros(prog, argv, NODE_NAME, SPECS)
     node = None
     spinner = None
     try:
