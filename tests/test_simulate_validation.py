@@ -44,8 +44,8 @@ def _error_line(result, prog='simulate'):
     (['--model', 'quad', '--control-period', '0.02'],
      '--control-period: control period 0.02 s is above the largest stable control period of '
      "model 'quad'"),
-    (['--model', 'quad3d', '--step', '0.005', '--control-period', '0.005'],
-     "--step: physics step 0.005 s is above the largest stable step of model 'quad3d'"),
+    (['--model', 'quad3d', '--step', '0.002', '--control-period', '0.002'],
+     "--step: physics step 0.002 s is above the largest stable step of model 'quad3d'"),
     (['--model', 'leg', '--step', '1e-7', '--control-period', '2e-3'],
      '--step: physics step 1e-07 s is below the smallest step'),
 ])
@@ -55,8 +55,9 @@ def test_an_unstable_step_is_refused_before_the_run(args, words):
 
 
 def test_a_step_of_poor_accuracy_runs_and_warns_with_the_measured_error():
-    result = _run('--model', 'quad3d', '--step', '0.002', '--duration', '1', '--json',
-                  '--quiet')
+    # quad3d_held: stable up to 10 ms, accurate up to 4 ms (config/step_limits.yaml).
+    result = _run('--model', 'quad3d_held', '--step', '0.005', '--control-period', '0.005',
+                  '--duration', '1', '--json', '--quiet')
     assert result.returncode == 0, result.stderr
     measured = json.loads(result.stdout)['energy_balance_rel']
     warnings = [line for line in result.stderr.splitlines() if 'warning' in line]

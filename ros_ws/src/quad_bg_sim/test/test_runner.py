@@ -15,10 +15,9 @@ from quad_bg_sim.runner import (accuracy_warning, check_record_fits, check_steps
 def test_every_model_has_step_limits_and_its_defaults_are_inside_them():
     for model_id in MODELS:
         lim = step_limits(model_id)
-        assert lim.min_physics_step < 1e-3 <= lim.accurate_physics_step <= lim.max_physics_step
-        assert 2e-3 <= lim.max_control_period
+        assert lim.min_physics_step < lim.accurate_physics_step <= lim.max_physics_step
+        assert lim.max_physics_step <= lim.max_control_period
         check_steps(model_id, 1e-3, 2e-3)
-        assert accuracy_warning(model_id, 1e-3, None) is None
 
 
 def test_a_step_outside_the_stable_range_is_refused_naming_the_option():
@@ -37,11 +36,13 @@ def test_run_refuses_an_unstable_step_before_running():
 
 
 def test_accuracy_warning_gives_the_measured_error():
-    lim = step_limits('quad3d')
-    assert accuracy_warning('quad3d', 1e-3, lim.energy_tolerance / 2) is None
-    text = accuracy_warning('quad3d', 1e-3, 10 * lim.energy_tolerance)
+    lim = step_limits('quad3d_held')
+    assert accuracy_warning('quad3d_held', 1e-3, lim.energy_tolerance / 2) is None
+    assert accuracy_warning('quad3d_held', 1e-3, None) is None
+    text = accuracy_warning('quad3d_held', 1e-3, 10 * lim.energy_tolerance)
     assert text.startswith('warning: energy-balance error 0.01 ')
-    text = accuracy_warning('quad3d', 2 * lim.accurate_physics_step, 1e-9)
+    assert 'accurate step' in accuracy_warning('quad3d_held', 5e-3, None)
+    text = accuracy_warning('quad3d_held', 2 * lim.accurate_physics_step, 1e-9)
     assert text.startswith('warning: energy-balance error 1e-09') and 'accurate step' in text
     assert accuracy_warning('quad', 1e-3, math.nan).startswith('warning:')
 
