@@ -378,13 +378,14 @@ def test_reset_and_pause_services(tmp_path):
 
 
 def test_an_integrator_failure_resets_to_a_safe_state(tmp_path):
-    # A negative knee spring makes the leg unstable: started bent, it overflows at t = 0.093 s.
+    # An absurd (but not impossible) rotor-to-link damping, 1e300 N m s/rad, overflows the
+    # integrator at t = 0.004 s. (A negative knee spring is refused at start-up now.)
     domain = 72
     # Subscribed to every state topic: the simulator waits for that before its clock runs.
     probe = Probe(domain, {name: STATE_TOPICS[name] for name in (
         'clock', 'joint_states', 'odom', 'motor_power', 'energy')})
     metrics = tmp_path / 'metrics.json'
-    s = sim(tmp_path, domain, model='leg', parameter_overrides=['K_1=-1e6'],
+    s = sim(tmp_path, domain, model='leg', parameter_overrides=['K_m_leg_link1=1e300'],
             initial_angles=[0.1, 0.2], wait_for_commands=False, wait_for_all_topics=True,
             duration=5.0, metrics_file=str(metrics))
     try:
