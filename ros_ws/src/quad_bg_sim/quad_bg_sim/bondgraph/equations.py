@@ -14,27 +14,15 @@ each element's power, all explicit in the time ``t``, the states, the inputs and
 """
 
 from dataclasses import dataclass, field
+import reprlib
 
 import sympy as sp
-from sympy.parsing.sympy_parser import parse_expr, standard_transformations
 
 from .causality import assign_causality, Causality
+from .expressions import ExpressionError, parse_expression, quote, UnknownNameError
 from .graph import BondGraph, BondGraphError, Element, JUNCTIONS
 
 T = sp.Symbol('t', real=True)
-
-_FUNCTIONS = {
-    'sin': sp.sin, 'cos': sp.cos, 'tan': sp.tan, 'asin': sp.asin, 'acos': sp.acos,
-    'atan': sp.atan, 'atan2': sp.atan2, 'sinh': sp.sinh, 'cosh': sp.cosh, 'tanh': sp.tanh,
-    'asinh': sp.asinh, 'acosh': sp.acosh, 'atanh': sp.atanh,
-    'exp': sp.exp, 'log': sp.log, 'sqrt': sp.sqrt, 'abs': sp.Abs, 'sign': sp.sign,
-    'heaviside': sp.Heaviside,
-    'min': sp.Min, 'max': sp.Max, 'pi': sp.pi,
-}
-_PARSER_GLOBALS = {
-    'Integer': sp.Integer, 'Float': sp.Float, 'Rational': sp.Rational, 'Symbol': sp.Symbol,
-    **_FUNCTIONS,
-}
 
 
 @dataclass
@@ -83,7 +71,7 @@ def bond_symbols(n: int) -> tuple[list[sp.Symbol], list[sp.Symbol]]:
 
 
 class _Parser:
-    """Parse parameter values and laws, checking every name against the graph's symbols."""
+    """Parse parameter values and laws (:mod:`.expressions`) in the graph's symbols."""
 
     def __init__(self, names: dict[str, sp.Symbol]) -> None:
         self.names = names
@@ -93,25 +81,17 @@ class _Parser:
         if isinstance(value, (int, float)) and not isinstance(value, bool):
             return sp.Float(value) if isinstance(value, float) else sp.Integer(value)
         if not isinstance(value, str):
-            raise BondGraphError(f"element '{el.name}': {what} {value!r} is not a number or an"
-                                 ' expression')
-        ns = {**self.names, **(local or {})}
+            raise BondGraphError(f"element '{el.name}': {what} {reprlib.repr(value)} is not a"
+                                 ' number or an expression')
         try:
-            expr = parse_expr(value, local_dict=dict(ns), global_dict=dict(_PARSER_GLOBALS),
-                              transformations=standard_transformations)
-        except Exception as exc:  # sympy raises many kinds for bad syntax
+            return parse_expression(value, {**self.names, **(local or {})})
+        except UnknownNameError as exc:
             raise BondGraphError(
-                f"element '{el.name}': cannot parse {what} '{value}' ({type(exc).__name__})"
-            ) from None
-        if not isinstance(expr, sp.Expr):
-            raise BondGraphError(f"element '{el.name}': {what} '{value}' is not an expression")
-        known = set(ns.values())
-        unknown = sorted(str(s) for s in expr.free_symbols if s not in known)
-        if unknown:
+                f"element '{el.name}': unknown name '{quote(exc.name)}' in {what}"
+                f" '{quote(value)}' (missing parameter?)") from None
+        except ExpressionError as exc:
             raise BondGraphError(
-                f"element '{el.name}': unknown name '{unknown[0]}' in {what} '{value}'"
-                ' (missing parameter?)')
-        return expr
+                f"element '{el.name}': cannot parse {what} '{quote(value)}': {exc}") from None
 
 
 @dataclass(frozen=True)

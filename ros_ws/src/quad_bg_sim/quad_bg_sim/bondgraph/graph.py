@@ -5,15 +5,17 @@ A bond points in the direction of positive power, from its ``tail`` element to i
 element. Two-port elements (TF, GY and their modulated forms) take power in at port 1 (the bond
 whose head they are) and give it out at port 2 (the bond whose tail they are).
 
-Element parameters are numbers, names of graph parameters, or expressions (strings parsed by
-sympy) in the graph's symbols: states (``p_<I element>``, ``q_<C element>``, integrals of flow
-sensors and signal states), inputs, parameters and the time ``t``. Constitutive laws of R and C
-elements are expressions in the port variable (``f`` or ``e`` for R, ``q`` for C); a C with a
-nonlinear law may give its stored ``energy`` (an expression in ``q``, the integral of its law)
-where sympy cannot integrate the law.
+Element parameters are numbers, names of graph parameters, or expressions (strings in the
+language of :mod:`.expressions`, never evaluated as Python) in the graph's symbols: states
+(``p_<I element>``, ``q_<C element>``, integrals of flow sensors and signal states), inputs,
+parameters and the time ``t``. Constitutive laws of R and C elements are expressions in the port
+variable (``f`` or ``e`` for R, ``q`` for C); a C with a nonlinear law may give its stored
+``energy`` (an expression in ``q``, the integral of its law) where sympy cannot integrate the
+law.
 """
 
 from dataclasses import dataclass, field
+import reprlib
 from typing import Any, Mapping
 
 ONE_PORTS = {'Se', 'Sf', 'C', 'I', 'R', 'De', 'Df'}
@@ -47,6 +49,13 @@ _ALLOWED: dict[str, set[str]] = {
 
 class BondGraphError(ValueError):
     """A graph that cannot be built or derived; the message names the element at fault."""
+
+
+def _number(value: Any, what: str) -> float:
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise BondGraphError(f'{what} {reprlib.repr(value)} is not a number') from None
 
 
 @dataclass
@@ -135,10 +144,13 @@ class BondGraph:
                     f"element '{name}' ({kind}): missing parameter '{' or '.join(alternatives)}'")
         if extra.get('integral') is not None and kind != 'Df':
             raise BondGraphError(f"element '{name}' ({kind}): only a Df sensor has an integral")
+        if extra.get('integral') is not None and not isinstance(extra['integral'], str):
+            raise BondGraphError(f"element '{name}' ({kind}): integral"
+                                 f" {reprlib.repr(extra['integral'])} is not a name")
         self.elements[name] = Element(
             kind=kind, name=name, params=params, role=str(extra.get('role') or kind),
-            initial=float(extra.get('initial') or 0.0), integral=extra.get('integral'),
-            label=str(extra.get('label') or ''))
+            initial=_number(extra.get('initial') or 0.0, f"element '{name}': initial"),
+            integral=extra.get('integral'), label=str(extra.get('label') or ''))
         return name
 
     def connect(self, tail: str, head: str) -> Bond:
@@ -160,10 +172,7 @@ class BondGraph:
         """Declare (or overwrite) a named numeric parameter usable in expressions."""
         if name in self.elements or name in self.inputs:
             raise BondGraphError(f"parameter '{name}': the name is already used")
-        try:
-            self.parameters[name] = float(value)
-        except (TypeError, ValueError):
-            raise BondGraphError(f"parameter '{name}': value {value!r} is not a number") from None
+        self.parameters[name] = _number(value, f"parameter '{name}': value")
         return name
 
     def add_input(self, name: str) -> str:
@@ -177,7 +186,8 @@ class BondGraph:
         """Add a signal state whose rate is an expression of sensors, states and inputs."""
         if name in self.signal_states or name in self.elements:
             raise BondGraphError(f"state '{name}': the name is already used")
-        self.signal_states[name] = SignalState(name, str(rate), float(initial))
+        self.signal_states[name] = SignalState(name, str(rate),
+                                               _number(initial, f"state '{name}': initial"))
         return name
 
     # -- queries ----------------------------------------------------------------------------

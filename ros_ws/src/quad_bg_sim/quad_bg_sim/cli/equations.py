@@ -5,6 +5,7 @@ import sys
 from .common import guarded, OneLineParser
 from ..bondgraph.equations import derive
 from ..bondgraph.export import equations_latex, equations_text, write_dot
+from ..bondgraph.graph import BondGraphError
 from ..bondgraph.loader import load_graph
 from ..models import build_model, MODELS
 
@@ -26,8 +27,17 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
 
     def body() -> int:
-        graph = load_graph(args.graph) if args.graph else build_model(args.model).graph
-        eqs = derive(graph)
+        if args.graph:
+            graph = load_graph(args.graph)
+            try:
+                eqs = derive(graph)
+            except BondGraphError as exc:
+                raise BondGraphError(f'{args.graph}: {exc}') from None
+            except RecursionError:
+                raise BondGraphError(f'{args.graph}: expressions nested too deeply to derive'
+                                     ) from None
+        else:
+            eqs = derive(build_model(args.model).graph)
         sys.stdout.write(equations_latex(eqs) if args.latex else equations_text(eqs))
         if args.dot:
             for path in write_dot(eqs, args.dot):

@@ -1,10 +1,15 @@
 """Every bad graph fails with a one-line error that names the element at fault."""
 
+import random
+import subprocess
+import sys
+
 import pytest
 
 from quad_bg_sim.bondgraph import BondGraph, BondGraphError
 from quad_bg_sim.bondgraph.causality import assign_causality
 from quad_bg_sim.bondgraph.equations import derive
+from quad_bg_sim.bondgraph.loader import graph_from_dict, load_graph
 
 
 def _raises(match: str):
@@ -186,3 +191,41 @@ def test_constant_transformer_cannot_depend_on_the_state():
         g.connect(tail, head)
     with _raises(r"element 'lever' \(TF\): modulus depends on the state; use MTF"):
         derive(g)
+
+
+def run_equations(path):
+    return subprocess.run([sys.executable, '-m', 'quad_bg_sim.cli.equations', '--graph',
+                           str(path)], capture_output=True, text=True, timeout=120)
+
+
+RANDOM_BYTES = bytes(random.Random(7).randrange(256) for _ in range(4096))
+
+
+@pytest.mark.parametrize('content, reason', [
+    (RANDOM_BYTES, 'not UTF-8 text'),
+    (b'[' * 100_000, 'nested too deeply'),
+    (b'elements: ' + b'{a: ' * 100_000, 'nested too deeply'),
+    (b'name: x\nwhen: 2001-13-45\n', 'not valid YAML'),
+])
+def test_unreadable_graph_files_are_one_line_naming_the_file(tmp_path, content, reason):
+    path = tmp_path / 'graph.yaml'
+    path.write_bytes(content)
+    with _raises(f'^{path}: .*{reason}') as e:
+        load_graph(path)
+    _one_line(e)
+    result = run_equations(path)
+    assert result.returncode == 2 and 'Traceback' not in result.stderr
+    line, = result.stderr.splitlines()
+    assert line.startswith(f'equations: error: {path}: ') and reason in line
+
+
+def test_an_initial_value_that_is_not_a_number_is_named():
+    doc = {'elements': {'c': {'kind': 'C', 'k': 1.0, 'initial': [1, 2]}, 'j': {'kind': '1'},
+                        'r': {'kind': 'R', 'r': 1.0}},
+           'bonds': [['c', 'j'], ['j', 'r']]}
+    with _raises(r"^g.yaml: element 'c': initial \[1, 2\] is not a number$"):
+        graph_from_dict(doc, 'g.yaml')
+    doc['elements']['c']['initial'] = 0.0
+    doc['states'] = {'x': {'rate': 'q_c', 'initial': {'a': 1}}}
+    with _raises(r"^g.yaml: state 'x': initial \{'a': 1\} is not a number$"):
+        graph_from_dict(doc, 'g.yaml')
