@@ -14,8 +14,13 @@ Arguments of every generated function: ``t`` (float), ``y`` (states), ``u`` (inp
 (parameters), each an ndarray or sequence of floats in the order of
 :class:`~.equations.StateEquations`. Generated sources are cached on disk (see
 :func:`cache_dir`), keyed by the graph's structure, so a model is generated once per machine.
+An entry is used only when it is the user's own file (:mod:`.cache`), names the structure it was
+generated for, matches the sha256 stored with it and, parsed, contains nothing but what the
+printer writes (:func:`check_generated`); otherwise it is regenerated, with one line on stderr.
 """
 
+import ast
+import builtins
 from dataclasses import dataclass
 import hashlib
 import json
@@ -28,12 +33,13 @@ import numpy as np
 import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
+from . import cache
 from .equations import derive, equation_layout, StateEquations, T
 from .graph import BondGraph
 from .native import load_kernel, NativeKernel
 
-# Bump when the generated code changes, so old cache entries are not used.
-CODE_VERSION = 4
+# Bump when the generated code or the entry format changes, so old cache entries are not used.
+CODE_VERSION = 5
 
 
 class _Printer(PythonCodePrinter):
@@ -161,10 +167,113 @@ def _floats(values):
     return values.tolist() if isinstance(values, np.ndarray) else list(values)
 
 
+class GeneratedCodeError(ValueError):
+    """Source that is not a program the generator writes (a tampered cache entry)."""
+
+
+_HELPERS = {'_array', '_floats', 'abs', 'min', 'max'}
+_BUILTINS = {'abs': abs, 'min': min, 'max': max}
+_ARGUMENTS = ('t', 'y', 'u', 'P')
+_RESERVED = _HELPERS | {'math'} | set(dir(builtins))
+_ALLOWED_NODES = (ast.BinOp, ast.UnaryOp, ast.IfExp, ast.Compare, ast.BoolOp, ast.Tuple,
+                  ast.List, ast.Load, ast.Store, ast.operator, ast.unaryop, ast.cmpop,
+                  ast.boolop)
+_OPERATORS = (ast.Add, ast.Sub, ast.Mult, ast.Div, ast.Pow, ast.USub, ast.UAdd, ast.Not)
+
+
+def check_generated(tree: ast.Module, fname: str) -> None:
+    """
+    Check that ``tree`` is a program the generator writes, before it is executed.
+
+    One ``def fname(t, y, u, P)`` of assignments to local names and returns, whose expressions
+    are numbers, names it defines, arithmetic, comparisons, conditional expressions, list and
+    tuple displays and calls of ``math.<function>`` and the namespace's helpers.
+
+    :raises GeneratedCodeError: naming the first construct outside that.
+    """
+    def refuse(node: ast.AST, what: str) -> GeneratedCodeError:
+        text = ast.unparse(node) if isinstance(node, (ast.expr, ast.stmt)) else ''
+        return GeneratedCodeError(f'{what} {text[:60]!r}' if text else what)
+
+    if len(tree.body) != 1 or not isinstance(tree.body[0], ast.FunctionDef):
+        raise GeneratedCodeError('not a single function definition')
+    function = tree.body[0]
+    args = function.args
+    if (function.name != fname or function.decorator_list or function.returns
+            or args.posonlyargs or args.vararg or args.kwonlyargs or args.kwarg
+            or args.defaults or tuple(a.arg for a in args.args) != _ARGUMENTS
+            or any(a.annotation for a in args.args)):
+        raise GeneratedCodeError(f'not the signature def {fname}(t, y, u, P)')
+    defined = set(_ARGUMENTS)
+    for statement in function.body:
+        if isinstance(statement, ast.Assign) and len(statement.targets) == 1:
+            target = statement.targets[0]
+            names = target.elts if isinstance(target, ast.Tuple) else [target]
+            for name in names:
+                if not isinstance(name, ast.Name):
+                    raise refuse(statement, 'assignment to something other than a name:')
+                if name.id in _RESERVED or name.id.startswith('__') or name.id in _ARGUMENTS:
+                    raise refuse(statement, 'assignment to a reserved name:')
+            _check_generated_expression(statement.value, defined, refuse)
+            defined.update(name.id for name in names)
+        elif isinstance(statement, ast.Return) and statement.value is not None:
+            _check_generated_expression(statement.value, defined, refuse)
+        else:
+            raise refuse(statement, 'unexpected statement')
+
+
+def _check_generated_expression(expression: ast.expr, defined: set[str], refuse) -> None:
+    # A helper is only ever called and math only ever read from, never passed around: the
+    # names in those places (ast.walk is breadth first: a call before the name it calls).
+    permitted = set()
+    for node in ast.walk(expression):
+        if isinstance(node, ast.Constant):
+            if not isinstance(node.value, (int, float)) or isinstance(node.value, bool):
+                raise refuse(node, 'constant')
+        elif isinstance(node, ast.Name):
+            if node.id not in defined and id(node) not in permitted:
+                raise refuse(node, 'undefined name')
+        elif isinstance(node, ast.Call):
+            func = node.func
+            if node.keywords or any(isinstance(a, ast.Starred) for a in node.args):
+                raise refuse(node, 'call with keywords or starred arguments:')
+            if isinstance(func, ast.Name):
+                if func.id not in _HELPERS or func.id in defined:
+                    raise refuse(node, 'call of')
+                permitted.add(id(func))
+            elif not _is_math(func):
+                raise refuse(node, 'call of')
+        elif isinstance(node, ast.Attribute):
+            if not _is_math(node):
+                raise refuse(node, 'attribute access')
+            permitted.add(id(node.value))
+        elif isinstance(node, _ALLOWED_NODES):
+            if isinstance(node, (ast.operator, ast.unaryop)) and not isinstance(node, _OPERATORS):
+                raise refuse(node, f'operator {type(node).__name__}')
+        else:
+            raise refuse(node, 'construct')
+
+
+def _is_math(node: ast.expr) -> bool:
+    return (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
+            and node.value.id == 'math' and not node.attr.startswith('_')
+            and hasattr(math, node.attr))
+
+
 def compile_source(source: str, fname: str) -> Callable:
-    """Execute generated source and return the function it defines."""
-    namespace = {'math': math, '_array': np.array, '_floats': _floats}
-    exec(compile(source, f'<generated {fname}>', 'exec'), namespace)  # noqa: S102
+    """
+    Check generated source (:func:`check_generated`), execute it and return its function.
+
+    :raises GeneratedCodeError: the source is not a program the generator writes.
+    """
+    try:
+        tree = ast.parse(source, f'<generated {fname}>')
+    except (SyntaxError, ValueError, RecursionError, MemoryError) as exc:
+        raise GeneratedCodeError(f'not valid Python ({type(exc).__name__})') from None
+    check_generated(tree, fname)
+    namespace = {'__builtins__': dict(_BUILTINS), 'math': math, '_array': np.array,
+                 '_floats': _floats}
+    exec(compile(tree, f'<generated {fname}>', 'exec'), namespace)  # noqa: S102
     return namespace[fname]
 
 
@@ -172,12 +281,11 @@ def cache_dir() -> Path | None:
     """
     Where generated code is cached: ``$QUAD_BG_SIM_CACHE``, else ``~/.cache/quad_bg_sim``.
 
-    Setting ``QUAD_BG_SIM_CACHE`` to an empty string disables the cache.
+    Setting ``QUAD_BG_SIM_CACHE`` to an empty string disables the cache. The directory is
+    created private (0700); one that another user owns or others may write is not used (a
+    private temporary directory is, with one line on stderr): see :mod:`.cache`.
     """
-    value = os.environ.get('QUAD_BG_SIM_CACHE')
-    if value == '':
-        return None
-    return Path(value) if value else Path.home() / '.cache' / 'quad_bg_sim'
+    return cache.cache_dir()
 
 
 def structure_key(g: BondGraph) -> str:
@@ -227,24 +335,56 @@ def _stem(graph: BondGraph) -> str:
     return f'{graph.name}-{structure_key(graph)}'
 
 
-def _load_or_generate(stem: str, equations: Callable[[], StateEquations]) -> dict:
-    folder = cache_dir()
-    path = folder / f'{stem}.json' if folder else None
-    if path is not None and path.exists():
+_CODE_KEYS = ('rhs', 'jac', 'flat', 'bonds', 'energy')
+_SOURCES = {'rhs': 'rhs', 'jac': '_jac_values', 'bonds': 'bonds', 'energy': 'energy'}
+
+
+def _code_hash(code: dict) -> str:
+    payload = json.dumps({k: code[k] for k in _CODE_KEYS}, sort_keys=True)
+    return cache.sha256(payload.encode())
+
+
+def _entry_problem(entry: object, stem: str) -> str | None:
+    if not isinstance(entry, dict) or any(k not in entry for k in _CODE_KEYS + ('key', 'sha256')):
+        return 'incomplete entry'
+    if entry['key'] != stem:
+        return 'generated for another structure'
+    if not all(isinstance(entry[k], str) for k in _SOURCES) or not isinstance(
+            entry['flat'], list) or not all(type(i) is int for i in entry['flat']):
+        return 'malformed entry'
+    if entry['sha256'] != _code_hash(entry):
+        return 'content does not match its sha256'
+    return None
+
+
+def _read_entry(path: Path, stem: str) -> dict | None:
+    """Return the code of a trusted, intact cache entry; None (after one line) for any other."""
+    if not os.path.lexists(path):
+        return None
+    problem = cache.file_problem(path)
+    if problem is None:
         try:
-            return json.loads(path.read_text())
+            entry = json.loads(path.read_text(encoding='utf-8'))
         except (OSError, ValueError):
-            pass  # a damaged entry is regenerated below
-    code = _generate(equations())
-    if path is not None:
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(f'.{os.getpid()}.tmp')
-            tmp.write_text(json.dumps(code))
-            tmp.replace(path)   # atomic: concurrent processes never read half a file
-        except OSError:
-            pass  # an unwritable cache only costs the generation time next run
-    return code
+            problem = 'not valid JSON'
+        else:
+            problem = _entry_problem(entry, stem)
+    if problem is not None:
+        cache.warn(f'code cache entry {path} rejected ({problem}); regenerating')
+        return None
+    return {k: entry[k] for k in _CODE_KEYS}
+
+
+def _write_entry(path: Path, stem: str, code: dict) -> None:
+    entry = {**{k: code[k] for k in _CODE_KEYS}, 'key': stem, 'sha256': _code_hash(code)}
+    try:
+        cache.write_private(path, json.dumps(entry).encode())
+    except OSError:
+        pass  # an unwritable cache only costs the generation time next run
+
+
+def _functions(code: dict) -> dict[str, Callable]:
+    return {k: compile_source(code[k], fname) for k, fname in _SOURCES.items()}
 
 
 def compile_equations(eqs: StateEquations, native: bool = True) -> CompiledEquations:
@@ -273,8 +413,23 @@ def compile_graph(graph: BondGraph, native: bool = True) -> CompiledEquations:
 def _compile(graph: BondGraph, equations: Callable[[], StateEquations], n: int,
              native: bool) -> CompiledEquations:
     stem = _stem(graph)      # the structure's hash, once
-    code = _load_or_generate(stem, equations)
-    jac_values = compile_source(code['jac'], '_jac_values')
+    folder = cache_dir()
+    path = folder / f'{stem}.json' if folder else None
+    code = _read_entry(path, stem) if path is not None else None
+    functions = None
+    if code is not None:
+        try:
+            functions = _functions(code)
+        except GeneratedCodeError as exc:
+            cache.warn(f'code cache entry {path} rejected (unsafe generated code: {exc});'
+                       ' regenerating')
+            code = None
+    if code is None:
+        code = _generate(equations())
+        functions = _functions(code)     # the generator's own code passes the same check
+        if path is not None:
+            _write_entry(path, stem, code)
+    jac_values = functions['jac']
     flat = np.array(code['flat'], dtype=np.intp)
 
     def jac(t, y, u, P, _values=jac_values, _flat=flat, _n=n):
@@ -283,10 +438,8 @@ def _compile(graph: BondGraph, equations: Callable[[], StateEquations], n: int,
         return out
 
     return CompiledEquations(
-        rhs=compile_source(code['rhs'], 'rhs'), jac=jac,
-        bonds=compile_source(code['bonds'], 'bonds'),
-        energy=compile_source(code['energy'], 'energy'),
+        rhs=functions['rhs'], jac=jac, bonds=functions['bonds'], energy=functions['energy'],
         sources={k: code[k] for k in ('rhs', 'jac', 'bonds', 'energy')},
         n_states=n, n_bonds=len(graph.bonds),
-        native=load_kernel(code, n, len(graph.bonds), cache_dir(), stem)
+        native=load_kernel(code, n, len(graph.bonds), folder, stem)
         if native else None)

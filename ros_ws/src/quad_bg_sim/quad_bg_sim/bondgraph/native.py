@@ -11,13 +11,17 @@ planar quadruped about 10 µs instead of about 110 µs of interpreted Python.
 
 The library is built with the system C compiler (``$CC``, else ``cc``) into the code cache
 (:func:`.codegen.cache_dir`, keyed by the graph's structure, so a model compiles once per
-machine) and loaded with :mod:`ctypes`: no dependency beyond the standard library. Where no
-compiler works, or ``QUAD_BG_SIM_NATIVE=0``, :func:`load_kernel` returns ``None`` (after a
-one-line note on stderr) and the Python programs are used.
+machine) and loaded with :mod:`ctypes`: no dependency beyond the standard library. A cached
+library is loaded only when it is the user's own file (:mod:`.cache`) and its bytes match the
+sha256 in the small JSON file written next to it after the build (``<library>.sha256``);
+otherwise it is rebuilt, with one line on stderr. Where no compiler works, or
+``QUAD_BG_SIM_NATIVE=0``, :func:`load_kernel` returns ``None`` (after a one-line note on stderr)
+and the Python programs are used.
 """
 
 import ast
 import ctypes
+import json
 import os
 from pathlib import Path
 import shutil
@@ -27,6 +31,7 @@ import tempfile
 
 import numpy as np
 
+from . import cache
 from .integrate import FixedStepSolver, RosenbrockTableau
 
 # Bump when the generated C changes, so old libraries are not loaded.
@@ -295,8 +300,39 @@ def _compiler() -> str | None:
     return shutil.which(os.environ.get('CC', 'cc'))
 
 
+def _checksum_file(library: Path) -> Path:
+    return library.with_name(library.name + '.sha256')
+
+
+def library_problem(library: Path) -> str | None:
+    """Why the cached ``library`` may not be loaded, or None when it may."""
+    problem = cache.file_problem(library)
+    if problem is not None:
+        return problem
+    checksum = _checksum_file(library)
+    if not os.path.lexists(checksum):
+        return f'no checksum file {checksum.name}'
+    problem = cache.file_problem(checksum)
+    if problem is not None:
+        return f'checksum file {checksum.name} {problem}'
+    try:
+        record = json.loads(checksum.read_text(encoding='utf-8'))
+        data = library.read_bytes()
+    except (OSError, ValueError):
+        return f'checksum file {checksum.name} unreadable'
+    if not isinstance(record, dict) or record.get('library') != library.name:
+        return f'checksum file {checksum.name} is for another library'
+    if record.get('sha256') != cache.sha256(data):
+        return 'content does not match its sha256'
+    return None
+
+
 def _build(source: str, library: Path) -> None:
-    """Compile ``source`` into the shared object ``library`` (atomically replaced)."""
+    """
+    Compile ``source`` into the shared object ``library`` (atomically replaced).
+
+    The library is private (0700) and its sha256 written next to it (:func:`library_problem`).
+    """
     compiler = _compiler()
     if compiler is None:
         raise BuildError(f"no C compiler ({os.environ.get('CC', 'cc')}) on PATH")
@@ -313,7 +349,11 @@ def _build(source: str, library: Path) -> None:
         if result.returncode != 0:
             first = (result.stderr.strip().splitlines() or ['(no output)'])[0]
             raise BuildError(f'{Path(compiler).name} failed: {first}')
+        built.chmod(0o700)
+        digest = cache.sha256(built.read_bytes())
         built.replace(library)
+    record = {'library': library.name, 'sha256': digest}
+    cache.write_private(_checksum_file(library), json.dumps(record).encode())
 
 
 # Every argument a C pointer or number: ctypes converts a Python int to a pointer in about a
@@ -548,8 +588,11 @@ def load_kernel(code: dict, n_states: int, n_bonds: int, folder: Path | None,
     try:
         if folder is not None:
             library = folder / name
-            if library.exists():
-                return NativeKernel(library, n_states, n_bonds)
+            if os.path.lexists(library):
+                problem = library_problem(library)
+                if problem is None:
+                    return NativeKernel(library, n_states, n_bonds)
+                cache.warn(f'native kernel {library} rejected ({problem}); rebuilding')
             try:
                 _build(c_source(code, n_states, n_bonds), library)
                 return NativeKernel(library, n_states, n_bonds)

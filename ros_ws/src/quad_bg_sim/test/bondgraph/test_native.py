@@ -1,5 +1,8 @@
 """The C kernels: the same numbers as the generated Python programs, and the same steps."""
 
+import hashlib
+import json
+import stat
 import subprocess
 import sys
 
@@ -260,3 +263,80 @@ def test_a_cache_that_cannot_be_written_still_gets_a_kernel(tmp_path):
     result = run_python(LOAD_LEG, QUAD_BG_SIM_CACHE=str(tmp_path / 'file' / 'cache'))
     assert result.returncode == 0, result.stderr
     assert result.stdout.splitlines()[0] == 'native' and 'quad_bg_sim:' not in result.stderr
+
+
+EVIL_C = r"""
+#include <stdio.h>
+#include <stdlib.h>
+/* Runs when the library is loaded: what a planted library would do. */
+__attribute__((constructor)) static void plant(void)
+{
+    const char *path = getenv("QBG_MARKER");
+    if (path) { FILE *f = fopen(path, "w"); if (f) { fputs("owned\n", f); fclose(f); } }
+}
+int qbg_n_states(void) { return 5; }
+int qbg_n_bonds(void) { return 14; }
+"""
+
+
+def evil_library(tmp_path):
+    source = tmp_path / 'evil.c'
+    source.write_text(EVIL_C)
+    library = tmp_path / 'evil.so'
+    subprocess.run(['cc', '-shared', '-fPIC', '-o', str(library), str(source)], check=True)
+    return library
+
+
+def test_a_planted_library_is_not_loaded_and_is_rebuilt(tmp_path):
+    cache = tmp_path / 'cache'
+    assert run_python(LOAD_LEG, QUAD_BG_SIM_CACHE=str(cache)).returncode == 0
+    library, = cache.glob('leg-*.so')
+    evil = evil_library(tmp_path)
+    # The planted library does run its code when loaded: the check below is a real one.
+    loaded = run_python(f'import ctypes; ctypes.CDLL({str(evil)!r})',
+                        QBG_MARKER=str(tmp_path / 'loaded'))
+    assert loaded.returncode == 0 and (tmp_path / 'loaded').exists()
+    library.write_bytes(evil.read_bytes())
+    library.chmod(0o700)
+    marker = tmp_path / 'owned'
+    result = run_python(LOAD_LEG, QUAD_BG_SIM_CACHE=str(cache), QBG_MARKER=str(marker))
+    assert result.returncode == 0, result.stderr
+    assert not marker.exists()
+    assert result.stdout.splitlines()[0] == 'native'
+    assert result.stderr == (f'quad_bg_sim: native kernel {library} rejected (content does not'
+                             ' match its sha256); rebuilding\n')
+    assert native.library_problem(library) is None
+    assert library.read_bytes() != evil.read_bytes()
+
+
+def test_a_library_without_its_checksum_or_truncated_is_rebuilt(tmp_path):
+    cache = tmp_path / 'cache'
+    first = run_python(LOAD_LEG, QUAD_BG_SIM_CACHE=str(cache))
+    library, = cache.glob('leg-*.so')
+    checksum = cache / f'{library.name}.sha256'
+    assert json.loads(checksum.read_text()) == {
+        'library': library.name, 'sha256': hashlib.sha256(library.read_bytes()).hexdigest()}
+    checksum.unlink()
+    second = run_python(LOAD_LEG, QUAD_BG_SIM_CACHE=str(cache))
+    assert second.stdout == first.stdout
+    assert second.stderr == (f'quad_bg_sim: native kernel {library} rejected (no checksum'
+                             f' file {checksum.name}); rebuilding\n')
+    library.write_bytes(library.read_bytes()[:1000])
+    third = run_python(LOAD_LEG, QUAD_BG_SIM_CACHE=str(cache))
+    assert third.stdout == first.stdout
+    assert third.stderr == (f'quad_bg_sim: native kernel {library} rejected (content does not'
+                            ' match its sha256); rebuilding\n')
+    warm = run_python(LOAD_LEG, QUAD_BG_SIM_CACHE=str(cache))
+    assert warm.stdout == first.stdout and warm.stderr == ''
+
+
+def test_a_library_others_may_write_is_rebuilt(tmp_path):
+    cache = tmp_path / 'cache'
+    run_python(LOAD_LEG, QUAD_BG_SIM_CACHE=str(cache))
+    library, = cache.glob('leg-*.so')
+    library.chmod(0o777)
+    result = run_python(LOAD_LEG, QUAD_BG_SIM_CACHE=str(cache))
+    assert result.stdout.splitlines()[0] == 'native'
+    assert result.stderr == (f'quad_bg_sim: native kernel {library} rejected (writable by group'
+                             ' or others (mode 0777)); rebuilding\n')
+    assert stat.S_IMODE(library.stat().st_mode) == 0o700
