@@ -175,10 +175,9 @@ _HELPERS = {'_array', '_floats', 'abs', 'min', 'max'}
 _BUILTINS = {'abs': abs, 'min': min, 'max': max}
 _ARGUMENTS = ('t', 'y', 'u', 'P')
 _RESERVED = _HELPERS | {'math'} | set(dir(builtins))
-_ALLOWED_NODES = (ast.BinOp, ast.UnaryOp, ast.IfExp, ast.Compare, ast.BoolOp, ast.Tuple,
-                  ast.List, ast.Load, ast.Store, ast.operator, ast.unaryop, ast.cmpop,
-                  ast.boolop)
-_OPERATORS = (ast.Add, ast.Sub, ast.Mult, ast.Div, ast.Pow, ast.USub, ast.UAdd, ast.Not)
+_BINARY = {ast.Add, ast.Sub, ast.Mult, ast.Div, ast.Pow}
+_UNARY = {ast.USub, ast.UAdd, ast.Not}
+_COMPARISONS = {ast.Eq, ast.NotEq, ast.Lt, ast.LtE, ast.Gt, ast.GtE}
 
 
 def check_generated(tree: ast.Module, fname: str) -> None:
@@ -223,33 +222,52 @@ def check_generated(tree: ast.Module, fname: str) -> None:
 
 
 def _check_generated_expression(expression: ast.expr, defined: set[str], refuse) -> None:
-    # A helper is only ever called and math only ever read from, never passed around: the
-    # names in those places (ast.walk is breadth first: a call before the name it calls).
-    permitted = set()
-    for node in ast.walk(expression):
-        if isinstance(node, ast.Constant):
-            if not isinstance(node.value, (int, float)) or isinstance(node.value, bool):
-                raise refuse(node, 'constant')
-        elif isinstance(node, ast.Name):
-            if node.id not in defined and id(node) not in permitted:
+    # By node type, without ast.walk: the check runs at every warm start (quad3d's Jacobian
+    # has some 60 000 nodes). Names of called helpers and of math are checked at their call or
+    # attribute and never visited as values, so a helper cannot be passed around.
+    stack = [expression]
+    while stack:
+        node = stack.pop()
+        kind = type(node)
+        if kind is ast.BinOp:
+            if type(node.op) not in _BINARY:
+                raise refuse(node, f'operator {type(node.op).__name__} in')
+            stack.append(node.left)
+            stack.append(node.right)
+        elif kind is ast.Name:
+            if node.id not in defined:
                 raise refuse(node, 'undefined name')
-        elif isinstance(node, ast.Call):
+        elif kind is ast.Constant:
+            if type(node.value) not in (int, float):
+                raise refuse(node, 'constant')
+        elif kind is ast.UnaryOp:
+            if type(node.op) not in _UNARY:
+                raise refuse(node, f'operator {type(node.op).__name__} in')
+            stack.append(node.operand)
+        elif kind is ast.Call:
             func = node.func
-            if node.keywords or any(isinstance(a, ast.Starred) for a in node.args):
-                raise refuse(node, 'call with keywords or starred arguments:')
-            if isinstance(func, ast.Name):
+            if type(func) is ast.Name:
                 if func.id not in _HELPERS or func.id in defined:
                     raise refuse(node, 'call of')
-                permitted.add(id(func))
             elif not _is_math(func):
                 raise refuse(node, 'call of')
-        elif isinstance(node, ast.Attribute):
+            if node.keywords:
+                raise refuse(node, 'call with keywords:')
+            stack.extend(node.args)     # a starred argument is refused as a construct
+        elif kind is ast.Attribute:
             if not _is_math(node):
                 raise refuse(node, 'attribute access')
-            permitted.add(id(node.value))
-        elif isinstance(node, _ALLOWED_NODES):
-            if isinstance(node, (ast.operator, ast.unaryop)) and not isinstance(node, _OPERATORS):
-                raise refuse(node, f'operator {type(node).__name__}')
+        elif kind is ast.IfExp:
+            stack.extend((node.test, node.body, node.orelse))
+        elif kind is ast.Compare:
+            if any(type(op) not in _COMPARISONS for op in node.ops):
+                raise refuse(node, 'comparison')
+            stack.append(node.left)
+            stack.extend(node.comparators)
+        elif kind is ast.BoolOp:
+            stack.extend(node.values)
+        elif kind is ast.Tuple or kind is ast.List:
+            stack.extend(node.elts)
         else:
             raise refuse(node, 'construct')
 

@@ -209,13 +209,13 @@ HOSTILE = [
     ('def rhs(t, y, u, P):\n    return [y[0]]\n', 'construct'),
     ('def rhs(t, y, u, P):\n    return [(lambda: 1)()]\n', 'call of'),
     ('def rhs(t, y, u, P):\n    return ["text"]\n', 'constant'),
-    ('def rhs(t, y, u, P):\n    return [min(*y)]\n', 'starred'),
+    ('def rhs(t, y, u, P):\n    return [min(*y)]\n', 'construct'),
     ('def rhs(t, y, u, P):\n    abs = 1.0\n    return [abs]\n', 'reserved name'),
     ('def rhs(t, y, u, P):\n    y.x = 1.0\n    return [0.0]\n', 'other than a name'),
     ('def rhs(t, y, u, P):\n    for x in y:\n        pass\n    return [0.0]\n', 'unexpected'),
     ('def rhs(t, y, u, P):\n    return [[x for x in y]]\n', 'construct'),
     ('def rhs(t, y, u, P):\n    return [x := 1]\n', 'construct'),
-    ('def rhs(t, y, u, P):\n    return [1 // 2]\n', 'operator FloorDiv'),
+    ('def rhs(t, y, u, P):\n    return [1 // 2]\n', 'operator FloorDiv in'),
     ('def rhs(t, y, u, P)\n', 'not valid Python'),
 ]
 
