@@ -133,6 +133,9 @@ def _syntax(text: str) -> ast.Expression:
     except (ValueError, RecursionError, MemoryError):   # the parser's stack exhausted
         raise ExpressionError(f'nested deeper than {MAX_DEPTH} levels') from None
     _check_depth(tree)
+    for node in ast.walk(tree.body):    # the most telling refusal first: an attribute
+        if isinstance(node, ast.Attribute):
+            raise ExpressionError(f"attribute access '.{quote(node.attr)}' is not allowed")
     for node in ast.walk(tree.body):
         _check_node(node)
     return tree

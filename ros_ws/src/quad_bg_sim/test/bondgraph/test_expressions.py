@@ -231,6 +231,8 @@ def test_the_equations_command_refuses_an_attack_in_one_line(tmp_path):
         line, = result.stderr.splitlines()
         assert line.startswith(f"equations: error: {path}: element 'resistor': cannot parse")
         assert not marker.exists(), text
+        if i == 0:
+            assert line.endswith(": attribute access '.__globals__' is not allowed"), line
 
 
 def test_the_equations_command_names_the_file_for_an_undeclared_name(tmp_path):
