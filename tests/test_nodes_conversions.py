@@ -293,10 +293,10 @@ def test_record_resize_save_and_load(tmp_path, stepped):
     obs = cv.Observer(plant).observe(plant)
     for k in range(2):
         cv.store_sample(record, k, obs, obs.theta, np.ones(len(model.joints)) * k)
-    grown = cv.resized(record, 5)
+    grown = record.resized(5)
     assert len(grown.t) == 5 and grown.currents[1].tolist() == [1.0] * len(model.joints)
     assert not grown.currents[2:].any()
-    back = cv.load_record(cv.save_record(cv.resized(grown, 2), tmp_path / 'r.npz'))
+    back = cv.load_record(cv.save_record(grown.resized(2), tmp_path / 'r.npz'))
     assert back.joints == model.joints and back.power_names == plant.power_names
     for name in ('t', 'theta', 'currents', 'energies', 'stance'):
         np.testing.assert_array_equal(getattr(back, name), getattr(record, name))

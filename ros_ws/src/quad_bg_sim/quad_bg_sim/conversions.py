@@ -17,7 +17,7 @@ command from a fresh one and, in lockstep, the answer it waits for.
 """
 
 from collections import deque
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, fields
 import json
 import math
 from pathlib import Path
@@ -35,7 +35,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from .models import Model
 from .plant import SimulationError
-from .record import RunRecord
+from .record import RunRecord, SAMPLE_FIELDS
 
 STAMP_PREFIX = 'stamp='
 # Kinds of bad motor command the gate reports (each warned about once per throttle period).
@@ -536,10 +536,6 @@ def advance(plant, n: int) -> str | None:
 
 
 # -- the run record ---------------------------------------------------------------------------
-_SAMPLE_FIELDS = ('t', 'theta', 'omega', 'reference', 'currents', 'body', 'stance', 'slip',
-                  'energies', 'stored', 'residual')
-
-
 def store_sample(record: RunRecord, k: int, obs: Observation, reference: np.ndarray,
                  currents: np.ndarray) -> None:
     """Store ``obs`` as sample ``k``: the same row :meth:`RunRecord.sample` writes."""
@@ -557,25 +553,13 @@ def store_sample(record: RunRecord, k: int, obs: Observation, reference: np.ndar
         record.slip[k] = np.hypot(obs.traction[2], obs.traction[3])
 
 
-def resized(record: RunRecord, n: int) -> RunRecord:
-    """Copy ``record`` with ``n`` samples (truncated, or padded with zeros)."""
-    out = {}
-    for name in _SAMPLE_FIELDS:
-        a = getattr(record, name)
-        b = np.zeros((n,) + a.shape[1:], dtype=a.dtype)
-        m = min(n, len(a))
-        b[:m] = a[:m]
-        out[name] = b
-    return replace(record, meta=dict(record.meta), **out)
-
-
 def save_record(record: RunRecord, path: str | Path) -> Path:
     """Write a record to an ``.npz`` file (arrays, and the rest as JSON)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     header = {f.name: getattr(record, f.name) for f in fields(record)
-              if f.name not in _SAMPLE_FIELDS}
-    arrays = {name: getattr(record, name) for name in _SAMPLE_FIELDS}
+              if f.name not in SAMPLE_FIELDS}
+    arrays = {name: getattr(record, name) for name in SAMPLE_FIELDS}
     with open(path, 'wb') as stream:
         np.savez_compressed(stream, header=np.array(json.dumps(header, default=_jsonable)),
                             **arrays)
@@ -591,7 +575,7 @@ def load_record(path: str | Path) -> RunRecord:
     try:
         with np.load(path, allow_pickle=False) as data:
             header = json.loads(str(data['header']))
-            arrays = {name: data[name] for name in _SAMPLE_FIELDS}
+            arrays = {name: data[name] for name in SAMPLE_FIELDS}
     except (OSError, KeyError, ValueError) as exc:
         raise ValueError(f'{path}: not a run record: {exc}') from None
     for key in ('joints', 'legs', 'power_names'):
@@ -950,6 +934,6 @@ def stats_json(stats: dict) -> str:
 
 __all__ = ['advance', 'CommandGate', 'Observation', 'Observer', 'MarkerBuilder', 'Throttle',
            'Verdict', 'labelled_array', 'read_labelled', 'store_sample', 'save_record',
-           'load_record', 'resized', 'leg_points', 'hip_height', 'joint_state_msg',
+           'load_record', 'leg_points', 'hip_height', 'joint_state_msg',
            'read_joint_state', 'odometry_msg', 'clock_msg', 'stamp', 'stamp_ns', 'ns_of_time',
            'stamp_label', 'parse_stamp_label']

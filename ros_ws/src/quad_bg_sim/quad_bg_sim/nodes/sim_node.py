@@ -442,7 +442,7 @@ class SimNode(Node):
                         f'run record full ({self.settings.record_duration:g} s, parameter '
                         'record_duration): later samples are not recorded')
                 return
-            self.record = cv.resized(self.record, min(2 * k, self._record_limit))
+            self.record = self.record.resized(min(2 * k, self._record_limit))
         reference = self._references.get(obs.ns)
         if reference is None:
             # Before any reference arrives, the record holds the measured angles (error 0).
@@ -453,7 +453,7 @@ class SimNode(Node):
 
     def run_record(self) -> RunRecord:
         """Return the samples recorded since the start (or the last reset)."""
-        record = cv.resized(self.record, self.samples)
+        record = self.record.resized(self.samples)
         if self.samples > 1:
             record.meta['duration_s'] = float(record.t[-1] - record.t[0])
         record.meta['wall_s'] = self._run_wall or None
