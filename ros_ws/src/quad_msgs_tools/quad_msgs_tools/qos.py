@@ -187,7 +187,8 @@ def load_profiles(data: str | Sequence[Any] | None) -> tuple[QosProfile, ...]:
     return tuple(QosProfile.from_dict(item) for item in data)
 
 
-def request_for_offers(offers: Sequence[QosProfile], depth: int) -> QosProfile:
+def request_for_offers(offers: Sequence[QosProfile], depth: int,
+                       history: str = 'keep_last') -> QosProfile:
     """
     Choose the subscription profile that receives from every publisher (rosbag2's rule).
 
@@ -197,13 +198,16 @@ def request_for_offers(offers: Sequence[QosProfile], depth: int) -> QosProfile:
 
     :param offers: the publishers' offered profiles.
     :param depth: the history depth to request (keep last).
+    :param history: ``keep_last``, or ``keep_all``: a reliable reader that never overwrites
+        a sample it has not taken (full, it stops acknowledging, and the publisher's history
+        then bounds how far it may fall behind).
     :return: the profile to subscribe with.
     """
     if not offers:
-        return QosProfile(depth=depth)
+        return QosProfile(history=history, depth=depth)
     reliable = all(o.reliability == 'reliable' for o in offers)
     latched = all(o.durability == 'transient_local' for o in offers)
-    return QosProfile(history='keep_last', depth=depth,
+    return QosProfile(history=history, depth=depth,
                       reliability='reliable' if reliable else 'best_effort',
                       durability='transient_local' if latched else 'volatile')
 

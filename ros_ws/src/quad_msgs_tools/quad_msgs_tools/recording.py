@@ -31,6 +31,8 @@ def bag_directory(output: str | None, name: str | None, bags_root: str,
     :return: the directory (not created).
     :raises BagError: both ``output`` and ``name`` given, or a name with a path separator.
     """
+    if output is not None and not output.strip():
+        raise BagError("--output '': give a bag directory (or leave -o out for the default)")
     if output and name:
         raise BagError('give either --output or --name, not both')
     if output:
@@ -38,6 +40,29 @@ def bag_directory(output: str | None, name: str | None, bags_root: str,
     if name is not None and (not name or os.sep in name or name in ('.', '..')):
         raise BagError(f"--name '{name}' must be a plain directory name")
     return pathlib.Path(bags_root) / (name or default_bag_name(now))
+
+
+def check_writable(path: str | os.PathLike, what: str) -> None:
+    """
+    Check, before anything starts, that a directory can be created at ``path``.
+
+    The nearest existing ancestor must be a writable directory (``path`` itself need not
+    exist).
+
+    :param path: the directory to be created (or written into).
+    :param what: the option naming it, for the message (``--output``).
+    :raises BagError: one line naming the path.
+    """
+    target = pathlib.Path(path).absolute()
+    parent = target
+    while not parent.exists():
+        if parent.parent == parent:
+            break
+        parent = parent.parent
+    if not parent.is_dir():
+        raise BagError(f'{what} {path}: {parent} is not a directory')
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise BagError(f'{what} {path}: {parent} is not writable')
 
 
 def qualify(topic: str) -> str:

@@ -22,7 +22,7 @@ import signal
 import subprocess
 import sys
 import time
-from typing import Sequence
+from typing import Any, Sequence
 
 from ..cli.common import guarded, parse_assignments
 from ..models import build_model, MODELS
@@ -34,6 +34,12 @@ PROJECT_DOMAIN = '42'
 GAIT_EXECUTABLES = ('trot', 'pace', 'bound', 'amble', 'walk')
 # Wall seconds a child gets to exit after SIGINT, then after SIGTERM.
 STOP_TIMEOUTS = (5.0, 3.0)
+# The recorder's: it takes what DDS still holds for it before it closes the bag.
+RECORDER_STOP_TIMEOUTS = (60.0, 5.0)
+# The recorder's own report in the bag directory (quad_msgs_tools' record writes it).
+RECORDER_REPORT = 'recorder_report.json'
+# Exit code of a run whose bag lacks states the simulator published.
+EXIT_LOSS = 1
 
 
 def find_executable(package: str, name: str, here: str | None = None) -> Path | None:
@@ -97,10 +103,16 @@ class Child:
     :param name: for messages.
     :param argv: the command.
     :param env: its environment.
+    :param label: what it is, for messages (``the gait node (quad_gait trot)``).
+    :param timeouts: wall seconds it gets to exit after SIGINT, then after SIGTERM.
     """
 
-    def __init__(self, name: str, argv: Sequence[str], env: dict[str, str]) -> None:
+    def __init__(self, name: str, argv: Sequence[str], env: dict[str, str],
+                 label: str | None = None,
+                 timeouts: tuple[float, float] = STOP_TIMEOUTS) -> None:
         self.name = name
+        self.label = label or name
+        self.timeouts = timeouts
         self.argv = list(argv)
         self.process = subprocess.Popen(
             self.argv, env=env, stdin=subprocess.DEVNULL, stdout=sys.stderr.fileno(),
@@ -112,7 +124,7 @@ class Child:
 
     def stop(self) -> int:
         """Stop it (SIGINT, then SIGTERM, then SIGKILL) and return its exit code."""
-        for sig, timeout in zip((signal.SIGINT, signal.SIGTERM), STOP_TIMEOUTS):
+        for sig, timeout in zip((signal.SIGINT, signal.SIGTERM), self.timeouts):
             if self.process.poll() is not None:
                 break
             self.process.send_signal(sig)
@@ -121,7 +133,7 @@ class Child:
             except subprocess.TimeoutExpired:
                 continue
         if self.process.poll() is None:
-            print(f'bringup: {self.name} did not stop: killed', file=sys.stderr)
+            print(f'bringup: {self.label} did not stop: killed', file=sys.stderr)
             self.process.kill()
         return self.process.wait()
 
@@ -167,10 +179,15 @@ def _bringup(args: argparse.Namespace) -> int:
     gait = resolve_gait(model, args.gait, mirrored=args.mirrored)
     gait_name = gait.name[:-len('_mirrored')] if args.mirrored else gait.name
     out = Path(args.out or f'out/bringup_{model.name}_{gait_name}')
-    out.mkdir(parents=True, exist_ok=True)
+    _check_writable(out, '--out')
+    if args.record is not None and not args.record.strip():
+        raise ValueError("--record '': give a bag directory")
     if args.record and Path(args.record).exists():
         raise ValueError(f'--record {args.record}: already exists (the recorder writes a new '
                          'bag directory)')
+    if args.record:
+        _check_writable(Path(args.record), '--record')
+    out.mkdir(parents=True, exist_ok=True)
     sim = find_executable('quad_bg_sim', 'sim')
     gait_exe_name = gait_name if gait_name in GAIT_EXECUTABLES else 'gait'
     gait_exe = find_executable('quad_gait', gait_exe_name)
@@ -222,13 +239,20 @@ def _bringup(args: argparse.Namespace) -> int:
     print(f'bringup: {model.name} {gait_name}, {args.duration:g} s at {pace}, domain '
           f'{env["ROS_DOMAIN_ID"]}; output in {out}', file=sys.stderr)
     children: list[Child] = []
+    start = time.monotonic()
     try:
         if recorder is not None:
-            children.append(Child('record', [str(recorder), '-o', args.record], env))
-        children.append(Child('gait', gait_argv, env))
-        sim_child = Child('sim', sim_argv, env)
+            children.append(Child('record', [str(recorder), '-o', args.record], env,
+                                  'the recorder (quad_msgs_tools record)',
+                                  RECORDER_STOP_TIMEOUTS))
+        children.append(Child('gait', gait_argv, env,
+                              f'the gait node (quad_gait {gait_exe_name})'))
+        sim_child = Child('sim', sim_argv, env, 'the simulator (quad_bg_sim sim)')
         children.append(sim_child)
-        failure = _wait(sim_child, children, timeout)
+        failure = _wait(sim_child, children, timeout, start)
+        if failure and recorder is not None and children[0].poll() is not None \
+                and children[0].poll() < 0:
+            failure += f'; the bag is left as it was: run: repair {args.record}'
     except KeyboardInterrupt:
         print('bringup: interrupted: stopping', file=sys.stderr)
         failure = 'interrupted'
@@ -245,29 +269,137 @@ def _bringup(args: argparse.Namespace) -> int:
     metrics = json.loads(metrics_file.read_text())
     metrics['files'] = _plots(record_file, out)
     metrics['files'].update({'metrics': str(metrics_file), 'record': str(record_file)})
+    lossy = False
     if recorder is not None:
         metrics['files']['bag'] = args.record
+        published = metrics.get('sim_node', {}).get('published', {})
+        loss = bag_loss(published, Path(args.record), 1.0 / args.rate)
+        metrics['bag_loss'] = loss
+        for line in loss_lines(loss, args.record):
+            print(f'bringup: {line}', file=sys.stderr)
+        if codes.get('record'):
+            print(f'bringup: the recorder exited with code {codes["record"]}', file=sys.stderr)
+        lossy = bool(loss) or bool(codes.get('record'))
     print(json.dumps(metrics))
-    return 130 if failure == 'interrupted' else 0
+    if failure == 'interrupted':
+        return 130
+    return EXIT_LOSS if lossy else 0
 
 
-def _wait(sim: Child, children: list[Child], timeout: float) -> str | None:
+def _check_writable(path: Path, what: str) -> None:
+    # The nearest existing ancestor must be a writable directory (path itself need not exist).
+    target = path.absolute()
+    parent = target
+    while not parent.exists() and parent.parent != parent:
+        parent = parent.parent
+    if target.exists() and not target.is_dir():
+        raise ValueError(f'{what} {path}: not a directory')
+    if not parent.is_dir():
+        raise ValueError(f'{what} {path}: {parent} is not a directory')
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ValueError(f'{what} {path}: {parent} is not writable')
+
+
+def _recorded(bag: Path) -> dict[str, dict] | None:
+    """Per topic what the recorder had (its report), None without one."""
+    try:
+        topics = json.loads((bag / RECORDER_REPORT).read_text())['topics']
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    return topics if isinstance(topics, dict) else None
+
+
+def bag_loss(published: dict[str, dict], bag: Path, period: float) -> dict[str, Any]:
+    """
+    Compare what the simulator published with what the bag holds, per topic.
+
+    A stamped topic (the state topics) must hold every state, from the first stamp to the
+    last; a topic the recorder found no stamps in (the robot markers, paced by wall time from
+    before the recorder joined) is not compared. The recorder's report gives its states,
+    first and last stamps and the gaps between.
+
+    :param published: the simulator's ``sim_node.published``.
+    :param bag: the bag directory.
+    :param period: the publish period, s (for ranges the recorder did not measure).
+    :return: per topic with a loss: ``published``, ``recorded``, ``missing`` and ``ranges``
+        (``[from_s, to_s, states]``, inclusive); ``{'bag': message}`` without a report.
+    """
+    recorded = _recorded(bag)
+    if recorded is None:
+        return {'bag': f'{bag / RECORDER_REPORT} is missing or unreadable'}
+    out: dict[str, Any] = {}
+    for topic, pub in sorted(published.items()):
+        rec = recorded.get(topic) or {}
+        if rec.get('messages') and 'states' not in rec:
+            continue    # no stamps in its messages: nothing to compare state by state
+        states = pub.get('states', 0)
+        if not rec.get('states'):
+            first, last = pub.get('first_stamp_ns', 0), pub.get('last_stamp_ns', 0)
+            out[topic] = {'published': states, 'recorded': 0, 'missing': states,
+                          'ranges': [[first / 1e9, last / 1e9, states]]}
+            continue
+        step = rec.get('period_ns') or round(period * 1e9)
+        ranges = []
+        if rec['first_stamp_ns'] > pub['first_stamp_ns']:
+            ranges.append([pub['first_stamp_ns'] / 1e9, (rec['first_stamp_ns'] - step) / 1e9,
+                           round((rec['first_stamp_ns'] - pub['first_stamp_ns']) / step)])
+        for gap in rec.get('gaps', []):
+            ranges.append([(gap['after_ns'] + step) / 1e9, (gap['before_ns'] - step) / 1e9,
+                           gap['missing']])
+        if rec['last_stamp_ns'] < pub['last_stamp_ns']:
+            ranges.append([(rec['last_stamp_ns'] + step) / 1e9, pub['last_stamp_ns'] / 1e9,
+                           round((pub['last_stamp_ns'] - rec['last_stamp_ns']) / step)])
+        missing = states - rec['states']
+        extra = {k: rec[k] for k in ('not_written', 'lost_in_transport') if rec.get(k)}
+        if missing or ranges or extra:
+            out[topic] = {'published': states, 'recorded': rec['states'], 'missing': missing,
+                          'ranges': ranges, **extra}
+    return out
+
+
+def loss_lines(loss: dict[str, Any], bag: str) -> list[str]:
+    """Describe a :func:`bag_loss` result, one line per topic."""
+    if 'bag' in loss:
+        return [f'cannot check the bag: {loss["bag"]}']
+    lines = []
+    for topic, entry in loss.items():
+        ranges = ', '.join(f'{a:.3f}-{b:.3f} s ({n})' if n != 1 else f'{a:.3f} s (1)'
+                           for a, b, n in entry['ranges'])
+        extra = ''.join(f'; {entry[k]} {k.replace("_", " ")}'
+                        for k in ('not_written', 'lost_in_transport') if entry.get(k))
+        lines.append(f'the bag {bag} lacks {entry["missing"]} of {entry["published"]} states '
+                     f'of {topic}' + (f': {ranges}' if ranges else '') + extra)
+    return lines
+
+
+def _wait(sim: Child, children: list[Child], timeout: float, start: float) -> str | None:
     end = time.monotonic() + timeout
     while True:
+        for child in [sim] + [c for c in children if c is not sim]:
+            code = child.poll()
+            if code is None or (child is sim and code >= 0):
+                continue
+            if code < 0:
+                try:
+                    how = signal.Signals(-code).name
+                except ValueError:
+                    how = f'signal {-code}'
+                return (f'{child.label} died ({how}) at wall {time.monotonic() - start:.1f} s'
+                        ' of the run')
+            return f'{child.label} exited with code {code} before the run ended'
         if sim.poll() is not None:
             return None
-        for child in children:
-            code = child.poll()
-            if child is not sim and code is not None:
-                return f'{child.name} exited with code {code} before the run ended'
         if time.monotonic() > end:
             return f'the run did not end within {timeout:g} s of wall time (--timeout)'
-        time.sleep(0.1)
+        time.sleep(0.05)
 
 
 def _stop_all(children: list[Child]) -> dict[str, int]:
-    # The simulator first: it writes the metrics of what ran; then the gait node and recorder.
-    order = sorted(children, key=lambda c: c.name != 'sim')
+    # The simulator first: it waits for its readers' acknowledgements and writes the metrics
+    # of what ran; then the gait node; the recorder last, once nothing publishes any more: it
+    # then takes what DDS still holds for it and closes the bag.
+    rank = {'sim': 0, 'gait': 1, 'record': 2}
+    order = sorted(children, key=lambda c: rank.get(c.name, 1))
     return {child.name: child.stop() for child in order}
 
 

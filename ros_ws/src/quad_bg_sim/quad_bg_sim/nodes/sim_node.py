@@ -85,6 +85,7 @@ from typing import Any
 from nav_msgs.msg import Odometry
 import numpy as np
 import rclpy
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -129,6 +130,10 @@ LOCKSTEP_WALL_TIMEOUT = 2.0
 # followed the previous one, the node stops retrying (ends the run, or pauses).
 MAX_FAILURES_IN_A_ROW = 3
 FAILURE_WINDOW_NS = 1_000_000_000
+# Wall seconds of state history each publisher keeps for its reliable readers (see __init__).
+STATE_HISTORY_S = 5.0
+# At the end, wall seconds the node waits for its reliable readers to acknowledge every sample.
+ACK_TIMEOUT = 5.0
 
 SPECS = (
     ParameterSpec('model', 'string', f'model id ({", ".join(MODELS)})'),
@@ -305,12 +310,15 @@ class SimNode(Node):
         self.messages = cv.StateMessages(model.joints, self.observer.legs,
                                          self.observer.traction_axes, self.plant.power_names)
 
-        # One second of history: a reliable subscriber (the recorder) that falls behind by up
-        # to a second still gets every state; a shallow history would overwrite unacknowledged
-        # samples.
+        # STATE_HISTORY_S of history: a reliable subscriber (the recorder) that falls behind
+        # by up to that much still gets every state; a reliable keep-last writer overwrites
+        # samples its readers have not acknowledged once its history is full.
         state_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST,
-                               depth=max(10, int(math.ceil(s.publish_rate))),
+                               depth=max(10, int(math.ceil(s.publish_rate * STATE_HISTORY_S))),
                                reliability=ReliabilityPolicy.RELIABLE)
+        # Per topic: [publications, distinct states, first stamp, last stamp] (report()).
+        self.published: dict[str, list[int]] = {}
+        self.acked: bool | None = None
         command_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
                                  reliability=ReliabilityPolicy.RELIABLE)
         latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
@@ -510,12 +518,25 @@ class SimNode(Node):
             self.pub_contacts.publish(m.foot_contacts)
         self.pub_power.publish(m.motor_power)
         self.pub_energy.publish(m.energy)
+        for pub in self._state_publishers:
+            self._count(pub.topic_name, ns)
         rate = self.settings.marker_rate
         if rate > 0 and wall - self._last_markers >= 1.0 / rate:
             self._last_markers = wall
             self.pub_markers.publish(self.markers.build(ns, obs))
+            self._count(self.pub_markers.topic_name, ns)
         self._obs = obs
         return obs
+
+    def _count(self, topic: str, ns: int) -> None:
+        entry = self.published.get(topic)
+        if entry is None:
+            self.published[topic] = [1, 1, ns, ns]
+            return
+        entry[0] += 1
+        if ns != entry[3]:
+            entry[1] += 1
+            entry[3] = ns
 
     def _serve_requests(self) -> None:
         while True:
@@ -744,8 +765,37 @@ class SimNode(Node):
             'tick_ms': self.tick_time.summary(1e3),
             'round_trip_ms': self.round_trip.summary(1e3),
             'command_to_state_ms': self.command_to_state.summary(1e3),
+            # What went out per topic: publications, distinct states (a state re-published
+            # while waiting counts once), stamps of the first and last; the markers are
+            # paced by wall time and carry no stamp of their own.
+            'published': {topic: {'count': c, 'states': n, 'first_stamp_ns': first,
+                                  'last_stamp_ns': last}
+                          for topic, (c, n, first, last) in sorted(self.published.items())},
+            'acked': self.acked,
         })
         return out
+
+    def wait_for_acks(self, timeout: float = ACK_TIMEOUT) -> bool:
+        """
+        Wait until every reliable reader has acknowledged every sample (bounded).
+
+        Exiting earlier would lose the last states of a reader that lags (the recorder).
+
+        :param timeout: wall seconds in all.
+        :return: whether all were acknowledged; :attr:`acked` keeps it for the report.
+        """
+        end = time.monotonic() + timeout
+        late = []
+        for pub in self._state_publishers + [self.pub_markers]:
+            left = max(0.0, end - time.monotonic())
+            if not pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+                late.append(pub.topic_name)
+        self.acked = not late
+        if late:
+            self.get_logger().warning(
+                f'not every reader acknowledged the last samples of {", ".join(late)} within '
+                f'{timeout:g} s: exiting anyway (a reader lags or is stopped)')
+        return self.acked
 
     def write_files(self) -> None:
         """Write ``metrics_file`` and ``record_file`` (whichever are set)."""
@@ -793,11 +843,13 @@ def main(argv: list[str] | None = None) -> int:
             pass
         node.join(5.0)
         code = 1 if 'physics_error' in node.stats or node.stats.get('gave_up') else 0
+        node.wait_for_acks()
         node.write_files()
     except (KeyboardInterrupt, ExternalShutdownException):
         if node is not None:
             node.stop_event.set()
             node.join(5.0)
+            node.wait_for_acks()
             node.write_files()
     finally:
         if node is not None:
