@@ -247,3 +247,69 @@ def wait_until(predicate, timeout: float, what: str) -> None:
     while not predicate():
         assert time.monotonic() < end, f'{what}: not within {timeout} s'
         time.sleep(0.01)
+
+
+# -- bags and process trees (the recording tests) --------------------------------------------
+STATE_TOPICS = ('/clock', '/joint_states', '/odom', '/foot_contacts', '/motor_power', '/energy')
+
+
+def bag_state_stamps(bag: pathlib.Path) -> dict[str, list[int]]:
+    """
+    Read the stamps (ns) of the simulator's state topics from a bag, with rosbags.
+
+    :return: per state topic in the bag, the stamps in log-time order (repeats kept).
+    """
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import get_typestore, Stores
+
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    out: dict[str, list[int]] = {}
+    with Reader(bag) as reader:
+        connections = [c for c in reader.connections if c.topic in STATE_TOPICS]
+        for connection, _, raw in reader.messages(connections=connections):
+            msg = typestore.deserialize_cdr(raw, connection.msgtype)
+            if connection.topic == '/clock':
+                stamp = msg.clock
+            elif hasattr(msg, 'header'):
+                stamp = msg.header.stamp
+            else:
+                label = msg.layout.dim[-1].label
+                assert label.startswith('stamp='), (connection.topic, label)
+                sec, _, nsec = label[len('stamp='):].partition('.')
+                out.setdefault(connection.topic, []).append(int(sec) * 10**9 + int(nsec))
+                continue
+            out.setdefault(connection.topic, []).append(stamp.sec * 10**9 + stamp.nanosec)
+    return out
+
+
+def mcap_message_counts(bag: pathlib.Path) -> dict[str, int]:
+    """Count the messages per topic of a bag's MCAP files, with the mcap package's reader."""
+    from mcap.reader import make_reader
+
+    counts: dict[str, int] = {}
+    for path in sorted(bag.glob('*.mcap')):
+        with open(path, 'rb') as f:
+            for _, channel, _ in make_reader(f).iter_messages():
+                counts[channel.topic] = counts.get(channel.topic, 0) + 1
+    return counts
+
+
+def child_pids(pid: int) -> dict[str, int]:
+    """
+    Return the direct children of a process, by the name of the program they run.
+
+    A Python entry point counts by its script's name (``sim``, ``trot``, ``record``).
+    """
+    out = {}
+    for stat in pathlib.Path('/proc').glob('[0-9]*/stat'):
+        try:
+            fields = stat.read_text().rsplit(')', 1)[1].split()
+            if int(fields[1]) != pid:
+                continue
+            argv = (stat.parent / 'cmdline').read_bytes().split(b'\0')
+        except (OSError, IndexError, ValueError):
+            continue
+        words = [pathlib.Path(a.decode()).name for a in argv if a]
+        name = words[1] if len(words) > 1 and words[0].startswith('python') else words[0]
+        out[name] = int(stat.parent.name)
+    return out

@@ -8,6 +8,7 @@ model/gait pair runs; bad input is one line.
 
 import json
 import math
+import os
 import pathlib
 import signal
 import subprocess
@@ -18,7 +19,8 @@ import time
 import pytest
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-from nodes_support import executable, ros_env  # noqa: E402,I100
+from nodes_support import (  # noqa: E402,I100
+    bag_state_stamps, child_pids, executable, mcap_message_counts, ros_env, STATE_TOPICS)
 
 pytestmark = [pytest.mark.dds, pytest.mark.slow]
 
@@ -110,8 +112,12 @@ def test_bringup_records_a_bag_when_the_recorder_is_installed(tmp_path):
     (['--rtf', '-1'], '--rtf must be 0 (lockstep) or positive'),
     (['--set', 'mu_f'], "--set 'mu_f': expected NAME=NUMBER"),
     (['--record', '.'], '--record .: already exists'),
+    (['--record', ''], "--record '': give a bag directory"),
+    (['--record', 'a_file/bag'], '--record a_file/bag: '),
+    (['--out', 'a_file/out'], '--out a_file/out: '),
 ])
 def test_bad_input_is_one_line(tmp_path, args, words):
+    (tmp_path / 'a_file').write_text('not a directory')
     result = bringup(tmp_path, 78, *args, timeout=60)
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
@@ -143,3 +149,98 @@ def test_ctrl_c_stops_the_run_cleanly_and_prints_what_ran(tmp_path):
     # No child is left behind: none still has this run's output directory on its command line.
     left = subprocess.run(['pgrep', '-f', str(out)], capture_output=True, text=True)
     assert left.stdout.strip() == '', left.stdout
+
+
+PERIOD_NS = 2_000_000   # bringup's default rate, 500 Hz
+
+
+def _consecutive(stamps: list[int]) -> bool:
+    # In arrival order: the first state repeated while the simulator waits, then one period
+    # (to within the float sum's nanoseconds) from each state to the next, to the end.
+    steps = [b - a for a, b in zip(stamps, stamps[1:])]
+    first = next((i for i, d in enumerate(steps) if d), len(steps))
+    return stamps[0] == 0 and all(abs(d - PERIOD_NS) < 1000 for d in steps[first:])
+
+
+@pytest.mark.parametrize('rtf', [0.0, 1.0], ids=['lockstep', 'real_time'])
+def test_the_bag_holds_every_state_the_simulator_published(tmp_path, rtf):
+    bag, duration = tmp_path / 'bag', 3.0
+    result = bringup(tmp_path, 74, '--model', 'quad', '--gait', 'trot', '--duration',
+                     str(duration), '--rtf', str(rtf), '--record', str(bag),
+                     '--out', str(tmp_path / 'out'))
+    assert result.returncode == 0, result.stderr[-3000:]
+    metrics = json.loads(result.stdout)
+    assert metrics['bag_loss'] == {}
+    published = metrics['sim_node']['published']
+    assert metrics['sim_node']['acked'] is True
+    stamps, counts = bag_state_stamps(bag), mcap_message_counts(bag)
+    for topic in STATE_TOPICS:
+        assert _consecutive(stamps[topic]), topic
+        distinct = sorted(set(stamps[topic]))
+        assert len(distinct) == published[topic]['states'] == round(duration / 2e-3) + 1
+        assert distinct[-1] == published[topic]['last_stamp_ns']
+        assert abs(distinct[-1] - duration * 1e9) < PERIOD_NS / 2, topic
+        assert counts[topic] == len(stamps[topic]), topic    # the two readers agree
+
+
+def _sim_time(probe) -> float:
+    received = probe.received['/clock']
+    return received[-1][1].clock.sec + received[-1][1].clock.nanosec * 1e-9 if received else 0.0
+
+
+def test_a_recorder_stalled_beyond_the_history_loses_states_and_bringup_says_which(tmp_path):
+    # SIGSTOP the recorder for longer than the simulator's history (in simulated time, which a
+    # probe follows on /clock): DDS cannot keep what was not acknowledged, the bag has a hole,
+    # and bringup must say exactly where.
+    from rosgraph_msgs.msg import Clock
+
+    from nodes_support import Probe
+    from quad_bg_sim.nodes.sim_node import STATE_HISTORY_S
+    bag, domain = tmp_path / 'bag', 73
+    proc = subprocess.Popen(executable('quad_bg_sim', 'bringup') + [
+        '--model', 'quad', '--gait', 'trot', '--duration', str(2 * STATE_HISTORY_S + 8),
+        '--rtf', '1', '--record', str(bag), '--out', str(tmp_path / 'out')],
+        env=ros_env(domain), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        cwd=tmp_path)
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(proc.stderr), daemon=True)
+    reader.start()
+    probe = Probe(domain, {'/clock': Clock})
+    try:
+        end = time.monotonic() + 120
+        while _sim_time(probe) < 1.0:
+            assert time.monotonic() < end and proc.poll() is None, ''.join(lines)
+            time.sleep(0.1)
+        recorder = child_pids(proc.pid)['record']
+        os.kill(recorder, signal.SIGSTOP)
+        stopped = _sim_time(probe)
+        try:
+            while _sim_time(probe) < stopped + 2 * STATE_HISTORY_S + 1:
+                assert time.monotonic() < end + 120 and proc.poll() is None, ''.join(lines)
+                time.sleep(0.1)
+        finally:
+            os.kill(recorder, signal.SIGCONT)
+        stdout = proc.stdout.read()
+        proc.wait(120)
+    finally:
+        probe.close()
+        if proc.poll() is None:
+            proc.kill()
+    reader.join(5)
+    text = ''.join(lines)
+    assert proc.returncode == 1, text[-3000:]
+    metrics = json.loads(stdout)
+    loss = metrics['bag_loss']
+    stamps = bag_state_stamps(bag)
+    for topic in STATE_TOPICS:
+        entry = loss[topic]
+        distinct = sorted(set(stamps[topic]))
+        published = metrics['sim_node']['published'][topic]['states']
+        assert entry['published'] == published and entry['recorded'] == len(distinct)
+        assert entry['missing'] == published - len(distinct) > 0
+        # The ranges reported are the holes of the bag, state for state.
+        holes = [[(a + PERIOD_NS) / 1e9, (b - PERIOD_NS) / 1e9, round((b - a) / PERIOD_NS) - 1]
+                 for a, b in zip(distinct, distinct[1:]) if b - a > 1.5 * PERIOD_NS]
+        assert sum(h[2] for h in holes) == entry['missing']
+        assert entry['ranges'] == [pytest.approx(h, abs=1e-5) for h in holes], topic
+        assert f'lacks {entry["missing"]} of {published} states of {topic}: ' in text

@@ -60,9 +60,9 @@ def check_writable(path: str | os.PathLike, what: str) -> None:
             break
         parent = parent.parent
     if not parent.is_dir():
-        raise BagError(f'{what} {path}: {parent} is not a directory')
+        raise BagError(f'{what} {path}: cannot create it, {parent} is not a directory')
     if not os.access(parent, os.W_OK | os.X_OK):
-        raise BagError(f'{what} {path}: {parent} is not writable')
+        raise BagError(f'{what} {path}: cannot create it, {parent} is not writable')
 
 
 def qualify(topic: str) -> str:

@@ -4,6 +4,7 @@ import datetime
 import os
 
 import pytest
+
 from quad_msgs_tools.errors import BagError
 from quad_msgs_tools.recording import bag_directory, check_writable
 from quad_msgs_tools.sequence import SequenceCheck, stamp_reader
@@ -90,7 +91,7 @@ def test_an_unwritable_output_is_named_at_start_up(tmp_path):
     try:
         if os.access(locked, os.W_OK):
             pytest.skip('running as a user who may write anywhere')
-        with pytest.raises(BagError, match=f'--output {locked}/bag: {locked} is not writable'):
+        with pytest.raises(BagError, match=f'cannot create it, {locked} is not writable'):
             check_writable(locked / 'bag', '--output')
     finally:
         locked.chmod(0o700)

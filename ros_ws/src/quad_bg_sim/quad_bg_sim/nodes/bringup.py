@@ -36,10 +36,13 @@ GAIT_EXECUTABLES = ('trot', 'pace', 'bound', 'amble', 'walk')
 STOP_TIMEOUTS = (5.0, 3.0)
 # The recorder's: it takes what DDS still holds for it before it closes the bag.
 RECORDER_STOP_TIMEOUTS = (60.0, 5.0)
-# The recorder's own report in the bag directory (quad_msgs_tools' record writes it).
+# The recorder's own report (quad_msgs_tools' record --report), in the output directory.
 RECORDER_REPORT = 'recorder_report.json'
 # Exit code of a run whose bag lacks states the simulator published.
 EXIT_LOSS = 1
+# The recorder closes (and fsyncs) a chunk at least this often: a killed recorder loses this
+# much of what it had received, plus what it had not received yet (its lag).
+RECORD_CHUNK_INTERVAL = 0.25
 
 
 def find_executable(package: str, name: str, here: str | None = None) -> Path | None:
@@ -210,7 +213,8 @@ def _bringup(args: argparse.Namespace) -> int:
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     env['PYTHONUNBUFFERED'] = '1'
     metrics_file, record_file = out / 'metrics.json', out / 'record.npz'
-    for stale in (metrics_file, record_file):
+    report_file = out / RECORDER_REPORT
+    for stale in (metrics_file, record_file, report_file):
         stale.unlink(missing_ok=True)
 
     sim_argv = [str(sim), '--ros-args']
@@ -242,7 +246,9 @@ def _bringup(args: argparse.Namespace) -> int:
     start = time.monotonic()
     try:
         if recorder is not None:
-            children.append(Child('record', [str(recorder), '-o', args.record], env,
+            record_argv = [str(recorder), '-o', args.record, '--report', str(report_file),
+                           '--chunk-interval', repr(RECORD_CHUNK_INTERVAL)]
+            children.append(Child('record', record_argv, env,
                                   'the recorder (quad_msgs_tools record)',
                                   RECORDER_STOP_TIMEOUTS))
         children.append(Child('gait', gait_argv, env,
@@ -273,7 +279,8 @@ def _bringup(args: argparse.Namespace) -> int:
     if recorder is not None:
         metrics['files']['bag'] = args.record
         published = metrics.get('sim_node', {}).get('published', {})
-        loss = bag_loss(published, Path(args.record), 1.0 / args.rate)
+        loss = bag_loss(published, report_file, 1.0 / args.rate)
+        metrics['files']['recorder_report'] = str(report_file)
         metrics['bag_loss'] = loss
         for line in loss_lines(loss, args.record):
             print(f'bringup: {line}', file=sys.stderr)
@@ -300,16 +307,16 @@ def _check_writable(path: Path, what: str) -> None:
         raise ValueError(f'{what} {path}: {parent} is not writable')
 
 
-def _recorded(bag: Path) -> dict[str, dict] | None:
+def _recorded(report: Path) -> dict[str, dict] | None:
     """Per topic what the recorder had (its report), None without one."""
     try:
-        topics = json.loads((bag / RECORDER_REPORT).read_text())['topics']
+        topics = json.loads(report.read_text())['topics']
     except (OSError, ValueError, KeyError, TypeError):
         return None
     return topics if isinstance(topics, dict) else None
 
 
-def bag_loss(published: dict[str, dict], bag: Path, period: float) -> dict[str, Any]:
+def bag_loss(published: dict[str, dict], report: Path, period: float) -> dict[str, Any]:
     """
     Compare what the simulator published with what the bag holds, per topic.
 
@@ -319,14 +326,14 @@ def bag_loss(published: dict[str, dict], bag: Path, period: float) -> dict[str, 
     first and last stamps and the gaps between.
 
     :param published: the simulator's ``sim_node.published``.
-    :param bag: the bag directory.
+    :param report: the recorder's report (``record --report``).
     :param period: the publish period, s (for ranges the recorder did not measure).
     :return: per topic with a loss: ``published``, ``recorded``, ``missing`` and ``ranges``
         (``[from_s, to_s, states]``, inclusive); ``{'bag': message}`` without a report.
     """
-    recorded = _recorded(bag)
+    recorded = _recorded(report)
     if recorded is None:
-        return {'bag': f'{bag / RECORDER_REPORT} is missing or unreadable'}
+        return {'bag': f'the recorder report {report} is missing or unreadable'}
     out: dict[str, Any] = {}
     for topic, pub in sorted(published.items()):
         rec = recorded.get(topic) or {}

@@ -13,6 +13,7 @@ import collections
 import dataclasses
 import datetime
 import json
+import os
 import signal
 import sys
 import threading
@@ -42,8 +43,6 @@ from quad_msgs_tools.ros_adapters import from_rclpy, message_class, to_rclpy
 from quad_msgs_tools.sequence import SequenceCheck, stamp_reader
 from quad_msgs_tools.writer import BagWriter
 
-# The recorder's own report, next to metadata.yaml.
-REPORT_FILE = 'recorder_report.json'
 # Wall seconds the pump waits for messages before it looks for new subscriptions or a stop.
 PUMP_PERIOD = 0.05
 
@@ -305,10 +304,10 @@ def report(writer: BagWriter, dds_lost: dict[str, int],
     return '\n'.join(lines)
 
 
-def write_report(writer: BagWriter, received: dict[str, dict], failure: str | None,
-                 max_backlog: int = 0) -> None:
+def write_report(path: str, writer: BagWriter, received: dict[str, dict],
+                 failure: str | None, max_backlog: int = 0) -> None:
     """
-    Write the recorder's report into the bag directory (:data:`REPORT_FILE`).
+    Write the recorder's report (``--report``), JSON.
 
     Per topic: messages received and written, lost (not written, in transport), and for
     stamped topics the states, first and last stamp, period and the gaps in the sequence;
@@ -324,9 +323,10 @@ def write_report(writer: BagWriter, received: dict[str, dict], failure: str | No
     doc = {'bag': str(writer.path), 'complete': writer.complete, 'failure': failure,
            'max_backlog': max_backlog, 'topics': topics}
     try:
-        (writer.path / REPORT_FILE).write_text(json.dumps(doc, indent=1) + '\n')
+        with open(path, 'w') as f:
+            f.write(json.dumps(doc, indent=1) + '\n')
     except OSError as exc:
-        sys.stderr.write(f'record: warning: cannot write {writer.path / REPORT_FILE}: '
+        sys.stderr.write(f'record: error: --report {path}: cannot write: '
                          f'{exc.strerror or exc}\n')
 
 
@@ -351,6 +351,10 @@ def _parser(config: RecordConfig) -> ArgumentParser:
                         help='when recording all topics, skip those matching')
     parser.add_argument('--include-hidden', action='store_true',
                         help='when recording all topics, include hidden ones')
+    parser.add_argument('--report', metavar='FILE',
+                        help='write a JSON report at the end: per topic the messages received '
+                        'and written, what was lost, and for stamped topics the states, first '
+                        'and last stamp and the gaps in the sequence of stamps')
     return parser
 
 
@@ -368,11 +372,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         path = bag_directory(args.output, args.name, record_config.bags_root,
                              datetime.datetime.now())
         check_writable(path, '--output' if args.output else 'bag directory')
+        if args.report is not None:
+            if not args.report.strip() or os.path.isdir(args.report):
+                raise BagError(f"--report '{args.report}': give a file name")
+            check_writable(os.path.dirname(os.path.abspath(args.report)), '--report')
         opened['writer'] = BagWriter(
             path, compression=args.compression, chunk_size=record_config.chunk_size_bytes,
             chunk_interval_s=args.chunk_interval, max_file_size=args.max_bag_size,
             max_file_duration_ns=round(args.max_bag_duration * 1e9))
         opened['selection'] = selection
+        opened['report'] = args.report
         opened['config'] = dataclasses.replace(record_config,
                                                chunk_interval_s=args.chunk_interval)
         return 0
@@ -422,8 +431,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             after = ('what was written is readable' if writer.complete
                      else f'run: repair {writer.path}')
             sys.stderr.write(f'record: error: recording stopped: {writer.failure}; {after}\n')
-        write_report(writer, received, writer.failure or (node.failure if node else None),
-                     node.max_backlog if node is not None else 0)
+        if opened['report']:
+            write_report(opened['report'], writer, received,
+                         writer.failure or (node.failure if node else None),
+                         node.max_backlog if node is not None else 0)
         print(text, flush=True)
         if node is not None:
             node.destroy_node()
