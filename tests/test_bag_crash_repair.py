@@ -2,14 +2,19 @@
 SIGKILL the recorder in the middle of a 500 Hz run, then repair it.
 
 Nothing older than one second before the kill is lost, and the repaired bag reads in time
-order (with rosbags too).
+order (with rosbags too). In a recorded bringup run at 500 Hz, kill -9 of the recorder, the
+simulator or the gait node: bringup names the dead node, and the bag (repaired, when the
+recorder died) holds the states up to within 0.5 s of the kill, gap-free, read by rosbags
+and by mcap.
 """
 
 import json
+import os
 import pathlib
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import pytest
@@ -77,3 +82,72 @@ def test_sigkill_then_repair_keeps_all_but_the_last_second(tmp_path):
             typestore.deserialize_cdr(raw, connection.msgtype)
             times.append(timestamp)
     assert times == sorted(times) and len(times) == reader.metadata.message_count
+
+
+@pytest.mark.parametrize('victim, label', [
+    ('record', 'the recorder (quad_msgs_tools record)'),
+    ('sim', 'the simulator (quad_bg_sim sim)'),
+    ('trot', 'the gait node (quad_gait trot)')], ids=['recorder', 'simulator', 'gait_node'])
+def test_kill_9_in_a_recorded_run_is_named_and_the_bag_keeps_all_but_half_a_second(
+        tmp_path, victim, label):
+    from mcap.reader import make_reader
+    from rosgraph_msgs.msg import Clock
+
+    import nodes_support as ns
+
+    domain, bag = 62, tmp_path / 'bag'
+    proc = subprocess.Popen(ns.executable('quad_bg_sim', 'bringup') + [
+        '--model', 'quad', '--gait', 'trot', '--duration', '60', '--rtf', '1', '--rate', '500',
+        '--record', str(bag), '--out', str(tmp_path / 'out')], env=ns.ros_env(domain),
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(proc.stderr), daemon=True)
+    reader.start()
+    # The kill time in simulated time: the last /clock a probe received before the kill (the
+    # probe's own lag only makes the bound below more lenient).
+    probe = ns.Probe(domain, {'/clock': Clock})
+
+    def sim_time() -> float:
+        received = probe.received['/clock']
+        return (received[-1][1].clock.sec + received[-1][1].clock.nanosec * 1e-9
+                if received else 0.0)
+
+    try:
+        end = time.monotonic() + 120
+        while sim_time() < 3.0:
+            assert time.monotonic() < end and proc.poll() is None, ''.join(lines)
+            time.sleep(0.05)
+        pid = ns.child_pids(proc.pid)[victim]
+        killed_at = sim_time()
+        os.kill(pid, signal.SIGKILL)
+        proc.stdout.read()
+        proc.wait(120)
+    finally:
+        probe.close()
+        if proc.poll() is None:
+            proc.kill()
+    reader.join(5)
+    text = ''.join(lines)
+    assert proc.returncode == 2, text[-3000:]
+    errors = [line for line in text.splitlines() if line.startswith('bringup: error: ')]
+    assert len(errors) == 1 and errors[0].startswith(f'bringup: error: {label} died (SIGKILL) '
+                                                     'at wall '), text[-3000:]
+    assert 'Traceback' not in text
+    if victim == 'record':
+        assert errors[0].endswith(f'the bag is left as it was: run: repair {bag}')
+        repair = run_tool('repair', bag, env=ns.ros_env(domain))
+        assert repair.returncode == 0, repair.stderr
+    stamps = ns.bag_state_stamps(bag)
+    counts = ns.mcap_message_counts(bag)
+    for path in bag.glob('*.mcap'):
+        with open(path, 'rb') as f:
+            summary = make_reader(f).get_summary()
+        assert summary is not None and summary.chunk_indexes, path    # indexed
+    for topic in ns.STATE_TOPICS:
+        distinct = sorted(set(stamps[topic]))
+        steps = [b - a for a, b in zip(distinct, distinct[1:])]
+        assert distinct[0] == 0 and max(steps) < 3_000_000, topic    # gap-free from t = 0
+        assert distinct[-1] >= (killed_at - 0.5) * 1e9, (topic, distinct[-1], killed_at)
+        assert counts[topic] == len(stamps[topic]), topic
+        print(f'{victim} killed at t = {killed_at:.3f} s: {topic} ends at '
+              f'{distinct[-1] * 1e-9:.3f} s')
