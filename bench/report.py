@@ -719,9 +719,39 @@ def summary_section(results: dict[str, dict | None]) -> str:
     return '## Targets\n\n' + _table(['target', 'measured', 'verdict'], rows) + '\n'
 
 
+def soak_section(res: dict | None) -> str:
+    """Section 6: the soak (bench/soak.py): RSS growth per process and states lost."""
+    minutes = _f((res or {}).get('minutes'))
+    out, whole = _opening(f'6. Soak: 500 Hz real time with the recorder, {minutes} min', res,
+                          'soak')
+    if whole is not None:
+        return whole
+    out.append(
+        'Simulator, trot gait node and recorder (bench/soak.py) on their own DDS domain, the '
+        f'run record capped at {_f(res["record_duration_s"])} s; each process’s RSS sampled '
+        f'every {_f(res["sample_s"])} s; growth = median of the last samples minus median of '
+        f'the first after {_f(res["warmup_s"])} s of warm-up. Lost states: the simulator’s '
+        'published states against the recorder’s report, per state topic.\n')
+    rows = [[name, _f(r.get('start_mb')), _f(r.get('end_mb')), _f(r.get('growth_mb')),
+             _f(r.get('slope_mb_per_min'), 2), _f(r.get('peak_mb')),
+             _ratio_text(r.get('growth_mb'), res['targets']['rss_growth_mb'],
+                         higher_is_better=False)]
+            for name, r in res.get('rss_mb', {}).items()]
+    out.append(_table(['process', 'RSS after warm-up, MB', 'RSS at the end, MB',
+                       'growth, MB (< 5)', 'slope, MB/min', 'peak, MB', 'verdict'], rows))
+    lost = res.get('lost_states')
+    node = res.get('sim_node') or {}
+    losses = ''.join(f' {line}.' for line in res.get('loss_lines', []))
+    out.append(f'\nStates lost: {_f(lost)} ({"met" if lost == 0 else "missed"}); simulated '
+               f'{_f(node.get("simulated_s"))} s at RTF {_f(node.get("achieved_rtf"), 4)}, '
+               f'{_f(node.get("overruns"))} overruns; readers acknowledged the end: '
+               f'{_f(node.get("acked"))}.{losses}\n')
+    return '\n'.join(out)
+
+
 SECTIONS: tuple[tuple[str, Callable[[dict | None], str]], ...] = (
     ('offline', offline_section), ('accuracy', accuracy_section), ('bgt', bgt_section),
-    ('realtime', realtime_section), ('growth', growth_section))
+    ('realtime', realtime_section), ('growth', growth_section), ('soak', soak_section))
 
 
 def render(quick: bool = False) -> str:
