@@ -2,6 +2,8 @@
 
 import datetime
 import os
+import subprocess
+import sys
 
 import pytest
 
@@ -78,6 +80,15 @@ def test_stamps_are_read_from_cdr_bytes():
 def test_an_empty_output_is_refused():
     with pytest.raises(BagError, match="--output ''"):
         bag_directory('', None, 'bags', datetime.datetime(2026, 1, 1))
+
+
+def test_record_refuses_an_empty_output_in_one_line(tmp_path):
+    result = subprocess.run([sys.executable, '-m', 'quad_msgs_tools.cli.record', '-o', ''],
+                            capture_output=True, text=True, timeout=60, cwd=tmp_path)
+    assert result.returncode == 2
+    assert result.stderr.splitlines() == [
+        "record: error: --output '': give a bag directory (or leave -o out for the default)"]
+    assert not (tmp_path / 'bags').exists()
 
 
 def test_an_unwritable_output_is_named_at_start_up(tmp_path):

@@ -6,11 +6,20 @@ localhost-only discovery; ``ROS_DOMAIN_ID`` and ``ROS_AUTOMATIC_DISCOVERY_RANGE`
 environment, or ``--domain``, override it). The executables are found next to this one in the
 colcon install tree (``install/<pkg>/lib/<pkg>/<exe>``), or on ``AMENT_PREFIX_PATH``. The
 simulator runs ``--duration`` seconds of simulation time and exits by itself, writing the run
-metrics and record; bring-up then stops the others (SIGINT, then SIGTERM and SIGKILL after a
-timeout), prints the metrics JSON (the fields of ``simulate --json``, plus ``sim_node`` timing
-figures and the files written) and writes the plots into ``--out``. Ctrl-C stops the run early
-the same way (simulator first, so that it writes what it has). This process never imports
-rclpy. The children's logs go to stderr; stdout carries only the JSON.
+metrics and record once its readers have acknowledged its last states; bring-up then stops
+the others (SIGINT, then SIGTERM and SIGKILL after a timeout), the recorder last (it takes
+what DDS still holds for it before closing the bag), prints the metrics JSON (the fields of
+``simulate --json``, plus ``sim_node`` timing figures and the files written) and writes the
+plots into ``--out``. Ctrl-C stops the run early the same way (simulator first, so that it
+writes what it has). This process never imports rclpy. The children's logs go to stderr;
+stdout carries only the JSON.
+
+With ``--record``, the states the simulator published (``sim_node.published``) are compared
+per topic with the recorder's report (``record --report``, ``recorder_report.json`` in
+``--out``): any state missing from the bag is printed, per topic with its stamp ranges
+(``bag_loss`` in the JSON), and the exit code is 1. A child that dies (a signal) or exits
+before the run ends is named in one line (exit 2); a dead recorder's bag is left for
+``repair``.
 """
 
 import argparse

@@ -3,10 +3,15 @@ record: write topics to a rosbag2 (Jazzy) MCAP bag that ros2 bag, Foxglove and r
 
 Records every topic it discovers (polled continuously) or the --topics given, serialized as
 received (no deserialization), with QoS matched to what the publishers offer (latched
-topics such as robot_description included). Log time is the DDS receive time. A chunk is
-written and fsynced at least every chunk interval, so a killed recorder loses at most that
-much; SIGINT/SIGTERM close the bag cleanly; a write failure (disk full, permissions) stops
-the recording with one line and leaves what was written readable.
+topics such as robot_description included), in keep-all history: the reader never
+overwrites a message it has not taken. Log time is the DDS receive time. Messages are taken
+as they arrive and written by a thread of their own. A chunk is written and fsynced at least
+every chunk interval, so a killed recorder loses at most that much (and what it had not yet
+received); SIGINT/SIGTERM first take everything DDS still holds, then close the bag; a write
+failure (disk full, permissions) stops the recording with one line and leaves what was
+written readable. Stamped topics (a header, a clock, a ``stamp=`` label) have their sequence
+checked: the closing report says per topic how many states are missing and where, and
+``--report FILE`` writes it as JSON.
 """
 
 import collections
