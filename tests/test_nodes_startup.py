@@ -54,9 +54,6 @@ def _one_error(result, exe):
     ({'model': 'quad3d', 'physics_step': 0.005, 'publish_rate': 200.0},
      'parameter physics_step: physics step 0.005 s is above the largest stable step of model '
      "'quad3d'"),
-    ({'publish_rate': 50.0},
-     'parameter publish_rate: control period 0.02 s is above the largest stable control period'
-     " of model 'quad'"),
     ({'parameter_overrides': ['M_b=-5']},
      'parameter parameter_overrides: parameter M_b = -5 is outside its range (0, inf) kg'),
     ({'parameter_overrides': ['M_bb=5']},
@@ -77,6 +74,19 @@ def test_a_parameter_table_with_a_negative_mass_is_refused(tmp_path):
         params_files=[str(table)]), env=ros_env(78), capture_output=True, text=True,
         timeout=120, cwd=tmp_path)
     assert f'{table}: parameter M_b = -5 is outside its range' in _one_error(result, 'sim')
+
+
+def test_a_publish_period_beyond_the_servos_stable_one_warns_and_runs(tmp_path):
+    # The commands come from another node: the sim warns about the period, it does not refuse it.
+    result = subprocess.run(executable('quad_bg_sim', 'sim') + params(
+        publish_rate=50.0, duration=0.1, wait_for_commands=False), env=ros_env(78),
+        capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    warnings = [line for line in result.stderr.splitlines() if 'control period' in line]
+    assert len(warnings) == 1 and 'WARN' in warnings[0], result.stderr
+    assert ('parameter publish_rate: control period 0.02 s is above the largest stable control'
+            " period of model 'quad'") in warnings[0]
+    assert 'Traceback' not in result.stderr
 
 
 @pytest.mark.parametrize('name', ['metrics_file', 'record_file'])

@@ -148,10 +148,25 @@ def check_steps(model_id: str, physics_step: float, control_period: float,
     if physics_step < lim.min_physics_step * (1 - 1e-9):
         raise ValueError(f'{step_name}: physics step {physics_step:g} s is below the smallest'
                          f' step, {lim.min_physics_step:g} s ({where})')
-    if control_period > lim.max_control_period * (1 + 1e-9):
-        raise ValueError(f'{period_name}: control period {control_period:g} s is above the '
-                         f"largest stable control period of model '{model_id}', "
-                         f'{lim.max_control_period:g} s ({where})')
+    problem = control_period_problem(model_id, control_period, period_name)
+    if problem:
+        raise ValueError(problem)
+
+
+def control_period_problem(model_id: str, control_period: float,
+                           period_name: str = 'control_period') -> str | None:
+    """
+    Say why a control period is beyond the model's stable one with the project's servo (or None).
+
+    The limit is the servo's: the simulator node, whose commands come from another node, warns
+    with this line instead of refusing the period.
+    """
+    lim = step_limits(model_id)
+    if control_period <= lim.max_control_period * (1 + 1e-9):
+        return None
+    return (f'{period_name}: control period {control_period:g} s is above the largest stable '
+            f"control period of model '{model_id}' with the project's servo, "
+            f'{lim.max_control_period:g} s (config/{STEP_LIMITS_FILE})')
 
 
 def accuracy_warning(model_id: str, physics_step: float,

@@ -108,7 +108,8 @@ from ..metrics import compute_metrics
 from ..models import build_model, MODELS
 from ..plant import Plant
 from ..record import RunRecord
-from ..runner import accuracy_warning, check_steps, DEFAULT_GAIT, resolve_gait
+from ..runner import (accuracy_warning, check_steps, control_period_problem, DEFAULT_GAIT,
+                      resolve_gait)
 from ..urdf import urdf_from_model
 
 DEFAULTS_FILE = 'sim.yaml'
@@ -242,8 +243,9 @@ def settings_from(values: dict[str, Any]) -> SimSettings:
     if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
         raise ValueError(f'parameter publish_rate: {rate:g} Hz is not a whole number of physics'
                          f' steps ({step:g} s) per period (period {1.0 / rate:g} s)')
-    check_steps(values['model'], step, round(ratio) * step, 'parameter physics_step',
-                'parameter publish_rate')
+    # The period only bounds the rate of the commands, which another node computes: the sim
+    # warns about it at start-up (SimNode) rather than refusing it.
+    check_steps(values['model'], step, step, 'parameter physics_step')
     files = tuple(f for f in (values['params_files'] or ()) if f) or None
     try:
         overrides = parse_assignments([a for a in (values['parameter_overrides'] or ()) if a])
@@ -319,9 +321,11 @@ class SimNode(Node):
                 check_writable(getattr(s, name), f'parameter {name}')
         model = self.model = build_model(s.model, s.params_files, s.overrides,
                                          'parameter parameter_overrides')
-        early = accuracy_warning(model.name, s.physics_step, None)
-        if early:
-            self.get_logger().warning(early)
+        for early in (accuracy_warning(model.name, s.physics_step, None),
+                      control_period_problem(model.name, s.substeps * s.physics_step,
+                                             'parameter publish_rate')):
+            if early:
+                self.get_logger().warning(early)
         gait = resolve_gait(model, s.initial_gait or default_gait(model.name))
         if s.initial_angles is not None:
             if len(s.initial_angles) != len(model.joints):
