@@ -12,7 +12,7 @@ RSS at the end, the growth between (medians of a few samples at each end) and th
 line fitted after the warm-up (MB per minute); and the states lost: what the simulator reports
 published against what the recorder's report says the bag holds (quad_bg_sim.nodes.bringup's
 comparison, per state topic, with the gaps). Targets: growth < 5 MB per process, no state
-lost. The bag is deleted afterwards (about 1 GB per 30 min); its report is kept in the results.
+lost. The bag is deleted afterwards (about 4 GB per 30 min); its report is kept in the results.
 """
 
 import argparse
