@@ -14,6 +14,7 @@ from pathlib import Path
 import platform
 import shlex
 import shutil
+import signal
 import statistics
 import subprocess
 import sys
@@ -108,6 +109,18 @@ def run_process(cmd: Sequence[str], env: Mapping[str, str] | None = None,
         stderr += f'\nbench: killed by signal {-proc.returncode} (timeout {timeout:.0f} s?)'
     return ProcessRun(wall, usage.ru_maxrss / 1024.0, usage.ru_utime, usage.ru_stime,
                       proc.returncode, stdout, stderr)
+
+
+def stop_process(proc: subprocess.Popen, timeout: float = 10.0) -> int | None:
+    """Stop a child with SIGINT (SIGKILL after ``timeout`` wall seconds); return its exit code."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(5)
+    return proc.returncode
 
 
 def run_json(cmd: Sequence[str], timeout: float = 900.0) -> dict:

@@ -25,7 +25,6 @@ import os
 from pathlib import Path
 import re
 import shutil
-import signal
 import subprocess
 import sys
 import tempfile
@@ -34,7 +33,7 @@ import time
 
 import numpy as np
 
-from bench.common import executable, HOG_CORE, load_average, log, pinned
+from bench.common import executable, HOG_CORE, load_average, log, pinned, stop_process
 
 RATES = (250.0, 500.0, 1000.0)
 DOMAINS = range(80, 90)
@@ -51,17 +50,6 @@ def missing_executables() -> list[str]:
     """Return the executables item 4 needs that are not installed."""
     return [f'{pkg}/{name}' for pkg, name in REQUIRED + OPTIONAL
             if not executable(pkg, name).is_file()]
-
-
-def _stop(proc: subprocess.Popen, timeout: float = 10.0) -> int | None:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(5)
-    return proc.returncode
 
 
 def _percentiles(values: np.ndarray) -> dict:
@@ -168,7 +156,7 @@ def measure(rate: float, recorder: bool, hog: bool, window: float, domain: int,
         out['cpu_percent'] = {n: round(100 * v, 1) for n, v in cpu.items()}
         probe.join(window + settle + 10)
     finally:
-        codes = {n: _stop(p) for n, p in reversed(list(procs.items()))}
+        codes = {n: stop_process(p) for n, p in reversed(list(procs.items()))}
         if hog_proc is not None:
             hog_proc.kill()   # a busy loop holds no state: no need to ask it
             hog_proc.wait(5)

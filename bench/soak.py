@@ -20,7 +20,6 @@ import json
 import os
 from pathlib import Path
 import shutil
-import signal
 import subprocess
 import sys
 import tempfile
@@ -28,7 +27,7 @@ import time
 
 import numpy as np
 
-from bench.common import executable, load_average, log, save_results
+from bench.common import executable, load_average, log, save_results, stop_process
 
 RATE_HZ = 500.0
 MODEL, GAIT = 'quad', 'trot'
@@ -52,17 +51,6 @@ def _rss_mb(pid: int) -> float | None:
     except (OSError, ValueError):
         return None
     return None
-
-
-def _stop(proc: subprocess.Popen, timeout: float) -> int | None:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(5)
-    return proc.returncode
 
 
 def growth(times: list[float], rss: list[float], warmup: float) -> dict:
@@ -165,7 +153,7 @@ def soak(minutes: float, domain: int = DOMAIN) -> dict:
         # recorder last (it drains what DDS holds for it).
         for name, timeout in (('sim', 30.0), ('gait', 10.0), ('record', 60.0)):
             if name in procs:
-                codes[name] = _stop(procs[name], timeout)
+                codes[name] = stop_process(procs[name], timeout)
         for f in logs.values():
             f.close()
     out['exit_codes'] = codes
