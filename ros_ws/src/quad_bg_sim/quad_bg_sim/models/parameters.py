@@ -93,12 +93,7 @@ def load_ranges(path: str | None = None) -> tuple[ParameterRange, ...]:
     :raises ParameterError: unreadable, not valid YAML, an entry without a valid ``range``.
     """
     p = Path(path) if path else config_path(RANGES_FILE)
-    try:
-        doc = yaml.safe_load(p.read_text())
-    except OSError as exc:
-        raise ParameterError(f'{p}: cannot read ({exc.strerror})') from None
-    except yaml.YAMLError:
-        raise ParameterError(f'{p}: not valid YAML') from None
+    doc = _read_yaml(p)
     entries = doc.get('parameters') if isinstance(doc, Mapping) else None
     if not isinstance(entries, Mapping):
         raise ParameterError(f"{p}: expected a mapping with a 'parameters' mapping")
@@ -173,12 +168,7 @@ def load_table(path: str | Path) -> dict[str, float]:
     p = Path(path)
     if not p.exists() and p.parent == Path('.'):
         p = config_path(str(path))
-    try:
-        doc = yaml.safe_load(p.read_text())
-    except OSError as exc:
-        raise ParameterError(f'{p}: cannot read ({exc.strerror})') from None
-    except yaml.YAMLError:
-        raise ParameterError(f'{p}: not valid YAML') from None
+    doc = _read_yaml(p)
     if not isinstance(doc, Mapping) or not isinstance(doc.get('parameters'), Mapping):
         raise ParameterError(f"{p}: expected a mapping with a 'parameters' mapping")
     out: dict[str, float] = {}
@@ -206,3 +196,14 @@ def merge_tables(*tables: Mapping[str, float],
         check_parameters({key: float(value)}, overrides_source)
         merged[key] = float(value)
     return merged
+
+
+def _read_yaml(p: Path) -> Any:
+    try:
+        return yaml.safe_load(p.read_text())
+    except OSError as exc:
+        raise ParameterError(f'{p}: cannot read ({exc.strerror})') from None
+    except UnicodeDecodeError:
+        raise ParameterError(f'{p}: not UTF-8 text') from None
+    except yaml.YAMLError:
+        raise ParameterError(f'{p}: not valid YAML') from None

@@ -62,6 +62,17 @@ def test_a_negative_mass_in_a_file_names_file_value_and_range(tmp_path):
     assert str(path) in message and 'M_b = -5' in message and '(0, inf) kg' in message
 
 
+@pytest.mark.parametrize('content, words', [
+    (b'\xa5\x00\xff random bytes', 'not UTF-8 text'),
+    (b'parameters: [\n', 'not valid YAML'),
+])
+def test_a_table_that_is_not_yaml_text_names_the_file(tmp_path, content, words):
+    path = tmp_path / 'bad.yaml'
+    path.write_bytes(content)
+    with pytest.raises(ParameterError, match=f'^{path}: {words}$'):
+        load_table(path)
+
+
 def test_a_non_finite_value_is_refused(tmp_path):
     with pytest.raises(ParameterError, match=r'I_w = nan is outside'):
         load_table(_table(tmp_path, '  I_w: .nan\n'))
