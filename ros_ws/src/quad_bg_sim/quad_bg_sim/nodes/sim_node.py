@@ -402,6 +402,9 @@ class SimNode(Node):
         self._state_publishers = [p for p in (self.pub_clock, self.pub_joints, self.pub_odom,
                                               self.pub_contacts, self.pub_power,
                                               self.pub_energy) if p is not None]
+        # Resolved once: a publisher's topic_name asks rcl at every access (1.5 us), per tick.
+        self._state_topics = [p.topic_name for p in self._state_publishers]
+        self._markers_topic = self.pub_markers.topic_name
 
         self._requests: queue.Queue = queue.Queue()
         self.stop_event = threading.Event()
@@ -578,13 +581,13 @@ class SimNode(Node):
             self.pub_contacts.publish(m.foot_contacts)
         self.pub_power.publish(m.motor_power)
         self.pub_energy.publish(m.energy)
-        for pub in self._state_publishers:
-            self._count(pub.topic_name, ns)
+        for topic in self._state_topics:
+            self._count(topic, ns)
         rate = self.settings.marker_rate
         if rate > 0 and wall - self._last_markers >= 1.0 / rate:
             self._last_markers = wall
             self.pub_markers.publish(self.markers.build(ns, obs))
-            self._count(self.pub_markers.topic_name, ns)
+            self._count(self._markers_topic, ns)
         self._obs = obs
         return obs
 
