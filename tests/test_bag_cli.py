@@ -10,44 +10,25 @@ import pathlib
 import resource
 import shutil
 import signal
-import struct
 import subprocess
 import sys
 import time
 
-from mcap.writer import Writer
 import pytest
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 from bag_talker import (  # noqa: E402,I100
     ROBOT_DESCRIPTION, ros_env, run_tool, talker_command, tool, TOPICS, wait_for_line)
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / 'ros_ws' / 'src'
+                       / 'quad_msgs_tools' / 'test'))
+from bagfactory import cdr_string, foreign_mcap, STRING, string_bag  # noqa: E402,I100
 
 ERROR_DOMAIN, SIGINT_DOMAIN, DISK_DOMAIN = 63, 64, 67
 
 
-def cdr_string(text: str) -> bytes:
-    data = text.encode() + b'\0'
-    return b'\x00\x01\x00\x00' + struct.pack('<I', len(data)) + data
-
-
-def mcap_file(path, profile='ros2', schema=('std_msgs/msg/String', 'ros2msg')):
-    with open(path, 'wb') as f:
-        w = Writer(f)
-        w.start(profile=profile, library='test')
-        sid = w.register_schema(schema[0], schema[1], b'string data\n') if schema else 0
-        w.add_message(w.register_channel('/a', 'cdr', sid), 5, cdr_string('x'), 5)
-        w.finish()
-
-
-def good_bag(path, type_name='std_msgs/msg/String'):
-    from quad_msgs_tools.metadata import TopicMetadata
-    from quad_msgs_tools.msgdefs import MessageDefinition
-    from quad_msgs_tools.writer import BagWriter
-    definition = MessageDefinition(type_name, 'ros2msg', 'string data\n')
-    with BagWriter(path, fsync=False, definitions=lambda _: definition,
-                   type_hashes=lambda _: 'RIHS01_' + '0' * 64) as w:
-        w.add_topic(TopicMetadata('/a', type_name))
-        w.write('/a', cdr_string('x'), 1)
+def good_bag(path, type_name=STRING):
+    # One String 'x' at log time 1; the type need not be installed.
+    string_bag(path, times=(1,), type_name=type_name, text='x', definition='string data\n')
 
 
 def make_input(kind: str, root: pathlib.Path) -> pathlib.Path:
@@ -62,9 +43,9 @@ def make_input(kind: str, root: pathlib.Path) -> pathlib.Path:
     elif kind == 'random_bytes':
         file.write_bytes(os.urandom(10_000))
     elif kind == 'wrong_profile':
-        mcap_file(file, profile='ros1')
+        foreign_mcap(file, profile='ros1')
     elif kind == 'no_schema':
-        mcap_file(file, schema=None)
+        foreign_mcap(file, schema=None)
     elif kind == 'missing_metadata':
         shutil.rmtree(bag)
         good_bag(bag)

@@ -20,46 +20,26 @@ import pytest
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 from bag_talker import ros_env, tool  # noqa: E402,I100
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / 'ros_ws' / 'src'
+                       / 'quad_msgs_tools' / 'test'))
+from bagfactory import joint_state_cdr, ManualClock  # noqa: E402,I100
 
 DOMAIN = 66
 NAME = 'hostile'
-
-
-class Clock:
-    """A manual monotonic clock: chunks close where the builder wants them to."""
-
-    def __init__(self) -> None:
-        self.now = 0.0
-
-    def __call__(self) -> float:
-        return self.now
-
-
-def joint_state(i: int) -> bytes:
-    from rosbags.typesys import get_typestore, Stores
-    store = get_typestore(Stores.ROS2_JAZZY)
-    JointState = store.types['sensor_msgs/msg/JointState']
-    Header = store.types['std_msgs/msg/Header']
-    Time = store.types['builtin_interfaces/msg/Time']
-    import numpy as np
-    msg = JointState(header=Header(stamp=Time(sec=0, nanosec=i * 1_000_000), frame_id=''),
-                     name=['j0'], position=np.array([0.1 * i]), velocity=np.array([0.0]),
-                     effort=np.array([0.0]))
-    return bytes(store.serialize_cdr(msg, 'sensor_msgs/msg/JointState'))
 
 
 def good_bag(bag: pathlib.Path, definitions=None) -> pathlib.Path:
     """Write the small good bag: 4 chunks of 5 messages; return its file."""
     from quad_msgs_tools.metadata import TopicMetadata
     from quad_msgs_tools.writer import BagWriter
-    clock = Clock()
+    clock = ManualClock()
     extra = {'definitions': definitions} if definitions else {}
     with BagWriter(bag, fsync=False, chunk_interval_s=1.0, clock=clock, **extra) as w:
         w.add_topic(TopicMetadata('/joint_states', 'sensor_msgs/msg/JointState'))
         w.add_topic(TopicMetadata('/a', 'std_msgs/msg/String'))
         for i in range(20):
             t = 1_000_000_000 + i * 1_000_000
-            w.write('/joint_states', joint_state(i), t, t)
+            w.write('/joint_states', joint_state_cdr(i * 1_000_000, ['j0'], [0.1 * i]), t, t)
             if i % 5 == 4:
                 clock.now += 1.0
                 w.tick()

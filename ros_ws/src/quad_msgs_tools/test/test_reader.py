@@ -2,7 +2,8 @@
 
 import io
 import os
-import struct
+import pathlib
+import sys
 
 from mcap.writer import CompressionType, IndexType, Writer
 import pytest
@@ -14,31 +15,8 @@ from quad_msgs_tools.metadata import TopicMetadata
 from quad_msgs_tools.reader import BagReader, format_info
 from quad_msgs_tools.writer import BagWriter
 
-
-def cdr_string(text: str) -> bytes:
-    data = text.encode() + b'\0'
-    return b'\x00\x01\x00\x00' + struct.pack('<I', len(data)) + data
-
-
-def good_bag(path, times=(1, 2, 3), topic='/a'):
-    with BagWriter(path, fsync=False) as w:
-        w.add_topic(TopicMetadata(topic, 'std_msgs/msg/String'))
-        for t in times:
-            w.write(topic, cdr_string(str(t)), t)
-    return path
-
-
-def foreign_mcap(path, profile='ros2', schema=('std_msgs/msg/String', 'ros2msg'),
-                 encoding='cdr', **writer_options):
-    """Write an MCAP file with the mcap package, with chosen profile/schema/encoding."""
-    with open(path, 'wb') as f:
-        w = Writer(f, **writer_options)
-        w.start(profile=profile, library='test')
-        sid = w.register_schema(schema[0], schema[1], b'string data\n') if schema else 0
-        cid = w.register_channel('/a', encoding, sid)
-        w.add_message(cid, 5, cdr_string('x'), 5)
-        w.finish()
-    return path
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+from bagfactory import cdr_string, foreign_mcap, string_bag  # noqa: E402,I100
 
 
 def one_line(exc: BaseException) -> str:
@@ -89,7 +67,7 @@ def test_non_cdr_channel(tmp_path):
 
 
 def test_unfinished_file_asks_for_repair(tmp_path):
-    bag = good_bag(tmp_path / 'run')
+    bag = string_bag(tmp_path / 'run')
     path = bag / 'run_0.mcap'
     data = path.read_bytes()
     path.write_bytes(data[:len(data) - 100])
@@ -99,7 +77,7 @@ def test_unfinished_file_asks_for_repair(tmp_path):
 
 
 def test_directory_problems(tmp_path):
-    bag = good_bag(tmp_path / 'run')
+    bag = string_bag(tmp_path / 'run')
     os.unlink(bag / 'metadata.yaml')
     with pytest.raises(MissingMetadataError, match='no metadata.yaml .*repair') as info:
         BagReader(bag)
@@ -115,14 +93,14 @@ def test_directory_problems(tmp_path):
 
 
 def test_listed_file_missing(tmp_path):
-    bag = good_bag(tmp_path / 'run')
+    bag = string_bag(tmp_path / 'run')
     os.rename(bag / 'run_0.mcap', bag / 'moved.mcap')
     with pytest.raises(BagError, match='run_0.mcap: listed in metadata.yaml but missing'):
         BagReader(bag)
 
 
 def test_a_single_file_reads_without_metadata_yaml(tmp_path):
-    bag = good_bag(tmp_path / 'run', times=(5, 9))
+    bag = string_bag(tmp_path / 'run', times=(5, 9))
     os.unlink(bag / 'metadata.yaml')
     reader = BagReader(bag / 'run_0.mcap')
     assert reader.metadata.message_count == 2
@@ -149,8 +127,8 @@ def test_messages_merge_across_files_in_log_time_order(tmp_path):
 
 
 def test_info_text_lists_every_topic(tmp_path):
-    bag = good_bag(tmp_path / 'run', times=(1_700_000_000_000_000_000,
-                                            1_700_000_002_500_000_000))
+    bag = string_bag(tmp_path / 'run', times=(1_700_000_000_000_000_000,
+                                              1_700_000_002_500_000_000))
     text = format_info(BagReader(bag))
     assert 'Files:             run_0.mcap' in text
     assert 'Duration:          2.500000000s' in text

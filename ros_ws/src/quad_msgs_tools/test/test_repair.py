@@ -1,8 +1,10 @@
 """Repair: every cut of a file keeps exactly the complete chunks before it, re-indexed."""
 
 import os
+import pathlib
 import shutil
 import struct
+import sys
 
 import pytest
 from rosbags.rosbag2 import Reader
@@ -16,23 +18,11 @@ from quad_msgs_tools.reader import BagReader
 from quad_msgs_tools.repair import repair_bag, salvage_file
 from quad_msgs_tools.writer import BagWriter, LIBRARY
 
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+from bagfactory import cdr_string, ManualClock  # noqa: E402,I100
+
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
-
-
-def cdr_string(text: str) -> bytes:
-    data = text.encode() + b'\0'
-    return b'\x00\x01\x00\x00' + struct.pack('<I', len(data)) + data
-
-
-class Clock:
-    """A manual monotonic clock, so chunks close exactly where a test wants them to."""
-
-    def __init__(self) -> None:
-        self.now = 0.0
-
-    def __call__(self) -> float:
-        return self.now
 
 
 def write_unfinished(bag, n=24, per_chunk=4, compression='none', topics=('/a', '/b')):
@@ -41,7 +31,7 @@ def write_unfinished(bag, n=24, per_chunk=4, compression='none', topics=('/a', '
 
     :return: (file path, [(log_time, topic, payload)] of messages in closed chunks).
     """
-    clock = Clock()
+    clock = ManualClock()
     w = BagWriter(bag, fsync=False, chunk_interval_s=1.0, clock=clock, compression=compression)
     for t in topics:
         w.add_topic(TopicMetadata(t, 'std_msgs/msg/String', offered_qos_profiles=(
@@ -149,7 +139,7 @@ def test_repair_to_output_leaves_the_original_untouched(tmp_path):
 
 def test_repair_sorts_messages_into_log_time_order(tmp_path):
     bag = tmp_path / 'order'
-    clock = Clock()
+    clock = ManualClock()
     w = BagWriter(bag, fsync=False, clock=clock)
     w.add_topic(TopicMetadata('/a', 'std_msgs/msg/String'))
     for t in (50, 10, 40, 20, 30):
@@ -213,7 +203,7 @@ def write_finished(bag, n=60, per_chunk=5, compression='none', topics=('/a', '/b
 
     :return: (file path, [[(log_time, topic, payload)] of each chunk]).
     """
-    clock = Clock()
+    clock = ManualClock()
     chunks, pending = [], []
     with BagWriter(bag, fsync=False, chunk_interval_s=1.0, clock=clock,
                    compression=compression) as w:

@@ -1,6 +1,8 @@
 """info --verify: a bag is verified only if every CRC, index and count matches its data."""
 
+import pathlib
 import struct
+import sys
 import zlib
 
 from mcap.reader import make_reader
@@ -13,24 +15,12 @@ from quad_msgs_tools.repair import repair_bag
 from quad_msgs_tools.verify import verify_bag
 from quad_msgs_tools.writer import BagWriter
 
-
-def cdr_string(text: str) -> bytes:
-    data = text.encode() + b'\0'
-    return b'\x00\x01\x00\x00' + struct.pack('<I', len(data)) + data
-
-
-class Clock:
-    """A manual monotonic clock."""
-
-    def __init__(self) -> None:
-        self.now = 0.0
-
-    def __call__(self) -> float:
-        return self.now
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+from bagfactory import cdr_string, ManualClock  # noqa: E402,I100
 
 
 def bag_with_chunks(bag, n=30, per_chunk=5, compression='zstd', **options):
-    clock = Clock()
+    clock = ManualClock()
     with BagWriter(bag, fsync=False, chunk_interval_s=1.0, clock=clock,
                    compression=compression, **options) as w:
         w.add_topic(TopicMetadata('/a', 'std_msgs/msg/String'))

@@ -2,7 +2,9 @@
 
 import errno
 import io
+import pathlib
 import struct
+import sys
 import zlib
 
 from mcap.data_stream import RecordBuilder
@@ -24,16 +26,12 @@ from quad_msgs_tools.qos import QosProfile
 from quad_msgs_tools.reader import BagReader
 from quad_msgs_tools.writer import BagWriter, LIBRARY, McapFileWriter
 
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+from bagfactory import cdr_string, STRING_DEF  # noqa: E402,I100
+
 
 MAGIC = b'\x89MCAP0\r\n'
-STRING_DEF = b'string data\n'
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
-
-
-def cdr_string(text: str) -> bytes:
-    """Serialize std_msgs/String the canonical way (little-endian CDR, 4-byte header)."""
-    data = text.encode() + b'\0'
-    return b'\x00\x01\x00\x00' + struct.pack('<I', len(data)) + data
 
 
 def serialize(records) -> bytes:
