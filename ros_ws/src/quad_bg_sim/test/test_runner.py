@@ -8,8 +8,10 @@ import pytest
 from quad_bg_sim import runner
 from quad_bg_sim.metrics import compute_metrics
 from quad_bg_sim.models import MODELS
-from quad_bg_sim.runner import (accuracy_warning, check_record_fits, check_steps, run,
-                                run_streamed, RunConfig, step_limits)
+from quad_bg_sim.record import SAMPLE_FIELDS
+from quad_bg_sim.runner import (accuracy_warning, check_record_fits, check_steps,
+                                control_period_problem, run, run_streamed, RunConfig,
+                                step_limits)
 
 
 def test_every_model_has_step_limits_and_its_defaults_are_inside_them():
@@ -99,3 +101,104 @@ def _assert_close(a, b, path=''):
             assert b[key] == pytest.approx(value, rel=1e-9, abs=1e-12), path + key
         else:
             assert b[key] == value, path + key
+
+
+@pytest.mark.parametrize('model_id', ['leg', 'quad'])
+def test_a_record_streamed_in_chunks_is_the_whole_run_record(monkeypatch, model_id):
+    config = RunConfig(model=model_id, duration=0.5)
+    whole = run(config)
+    monkeypatch.setattr(runner, 'CHUNK_SAMPLES', 37)      # 251 samples: 6 full chunks and 29
+    streamed = run(config)
+    for name in SAMPLE_FIELDS:
+        a, b = getattr(whole, name), getattr(streamed, name)
+        assert a.shape == b.shape and a.dtype == b.dtype, name
+        np.testing.assert_array_equal(a, b, err_msg=name)
+    assert (streamed.model, streamed.gait) == (whole.model, whole.gait)
+    assert streamed.joints == whole.joints
+
+
+def test_the_same_configuration_gives_the_same_record_bit_for_bit():
+    config = RunConfig(model='biped_single', duration=0.3)
+    first, second = run(config), run(config)
+    for name in SAMPLE_FIELDS:
+        np.testing.assert_array_equal(getattr(first, name), getattr(second, name),
+                                      err_msg=name)
+
+
+def test_samples_are_at_the_exact_control_instants():
+    record = run(RunConfig(model='leg', duration=0.2, control_period=4e-3))
+    np.testing.assert_array_equal(record.t, np.round(np.arange(51) * 4e-3, 9))
+
+
+@pytest.mark.parametrize('kept, samples, truncated', [
+    (0.0, 1, True), (0.0031, 3, True), (0.05, 26, True), (0.1, 51, False), (5.0, 51, False)])
+def test_record_duration_keeps_the_first_samples(kept, samples, truncated):
+    whole = run(RunConfig(model='leg', duration=0.1))
+    record, metrics = run_streamed(RunConfig(model='leg', duration=0.1, record_duration=kept))
+    assert len(record.t) == samples and record.meta['record_truncated'] is truncated
+    for name in SAMPLE_FIELDS:
+        np.testing.assert_array_equal(getattr(record, name), getattr(whole, name)[:samples])
+    if truncated:
+        assert metrics['record_truncated'] == {'record_duration_s': kept,
+                                               'samples_kept': samples, 'samples_run': 51}
+    else:
+        assert 'record_truncated' not in metrics
+    assert metrics['duration_s'] == pytest.approx(0.1)
+
+
+def test_progress_is_reported_in_order_up_to_the_end():
+    seen = []
+    run(RunConfig(model='leg', duration=3.0), seen.append)
+    assert seen == pytest.approx([1 / 3, 2 / 3, 1.0])
+
+
+@pytest.mark.parametrize('changes, message', [
+    ({'duration': 0}, 'duration must be a positive number of seconds, got 0'),
+    ({'duration': -1.0}, 'duration must be a positive number of seconds, got -1.0'),
+    ({'duration': math.inf}, 'duration must be a positive number of seconds, got inf'),
+    ({'physics_step': math.nan}, 'physics_step must be a positive number of seconds, got nan'),
+    ({'control_period': '2ms'}, "control_period must be a positive number of seconds, got '2ms'"),
+    ({'record_duration': -0.5}, 'record_duration must be a number of seconds >= 0, got -0.5'),
+    ({'record_duration': math.nan}, 'record_duration must be a number of seconds >= 0, got nan'),
+    ({'control_period': 2.5e-3}, r'control_period 0.0025 s must be a whole number of physics '
+                                 r'steps \(0.001 s\)'),
+    ({'control_period': 5e-4}, r'control_period 0.0005 s must be a whole number of physics '
+                               r'steps \(0.001 s\)'),
+])
+def test_a_bad_run_configuration_is_one_line_naming_the_setting(changes, message):
+    with pytest.raises(ValueError, match=f'^{message}$'):
+        RunConfig(model='leg', **changes)
+
+
+def test_the_step_limits_themselves_are_accepted():
+    lim = step_limits('quad')
+    check_steps('quad', lim.max_physics_step, lim.max_control_period)
+    check_steps('quad', lim.min_physics_step, lim.max_control_period)
+    assert control_period_problem('quad', lim.max_control_period) is None
+    problem = control_period_problem('quad', 2 * lim.max_control_period, '--control-period')
+    assert problem.startswith('--control-period: control period ') and '\n' not in problem
+
+
+@pytest.mark.parametrize('content, message', [
+    (None, 'cannot read'),
+    ('models: [\n', "no valid step limits for model 'leg'"),
+    ('models: {quad: {max_physics_step: 0.01}}\n', "no valid step limits for model 'leg'"),
+    ('energy_tolerance: 0.001\nmin_physics_step: 1e-5\nmodels: {leg: {max_physics_step: x, '
+     'max_control_period: 0.01, accurate_physics_step: 0.01}}\n',
+     "no valid step limits for model 'leg'"),
+])
+def test_a_bad_step_limits_file_is_one_line_naming_it(tmp_path, content, message):
+    path = tmp_path / 'step_limits.yaml'
+    if content is not None:
+        path.write_text(content)
+    with pytest.raises(ValueError, match=message) as info:
+        step_limits('leg', str(path))
+    assert str(info.value).startswith(f'{path}: ') and '\n' not in str(info.value)
+
+
+def test_an_unknown_gait_or_one_without_the_models_legs_is_refused():
+    with pytest.raises(ValueError, match=r"^unknown gait 'gallop' \(valid: .*trot"):
+        run(RunConfig(model='quad', gait='gallop', duration=0.1))
+    with pytest.raises(ValueError, match=r"^gait 'swing' does not define leg 'front_left' of "
+                                         r"model 'quad' \(gaits for it: .*trot"):
+        run(RunConfig(model='quad', gait='swing', duration=0.1))
