@@ -86,9 +86,10 @@ class MetricsAccumulator:
 
     def result(self, wall: float | None = None) -> dict[str, Any]:
         """Return the metrics (see :func:`compute_metrics`) of the samples added."""
-        first, last, acc = self._first, self._last, self._sums
+        first, last = self._first, self._last
         if first is None or last is None:
             raise ValueError('no samples: a run needs at least one')
+        acc = self._sums
         record = first
         duration = float(last.t[0] - first.t[0]) if self.n > 1 else 0.0
 

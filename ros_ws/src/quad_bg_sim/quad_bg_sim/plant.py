@@ -249,8 +249,16 @@ class Plant:
         return self._step
 
     def set_currents(self, currents: Sequence[float]) -> None:
-        """Hold these motor currents [A] (joint order) from now on."""
-        self.u[self._current_idx] = currents
+        """
+        Hold these motor currents [A] (joint order) from now on.
+
+        :raises ValueError: unless ``currents`` holds one finite number per motor.
+        """
+        values = np.asarray(currents, dtype=float)
+        if values.shape != self._current_idx.shape or not np.all(np.isfinite(values)):
+            raise ValueError(f'currents: expected {len(self._current_idx)} finite values, got '
+                             f'{np.array2string(values.ravel(), threshold=8)}')
+        self.u[self._current_idx] = values
         self._powers_fresh = False
 
     def step(self, n: int = 1) -> None:

@@ -168,9 +168,6 @@ def test_bad_initial_angles_are_one_line_naming_them(leg_model, angles):
         Plant(leg_model, initial_angles=angles)
 
 
-@pytest.mark.xfail(strict=True, reason='Plant.set_currents does not check its input: a length-1 '
-                   'list is broadcast to every motor, NaN is held, a longer list raises '
-                   "numpy's own shape error")
 @pytest.mark.parametrize('currents', [[1.0], [1.0, 2.0, 3.0], [1.0, math.nan], [math.inf, 0]])
 def test_bad_currents_are_one_line_naming_them(leg_model, currents):
     plant = Plant(leg_model)

@@ -160,8 +160,6 @@ def test_metrics_of_pieces_are_the_metrics_of_the_whole(cuts):
     _assert_same(whole, pieces)
 
 
-@pytest.mark.xfail(strict=True, raises=AttributeError, reason='MetricsAccumulator.result reads '
-                   'its sums before it checks that samples were added')
 def test_no_samples_is_one_clear_error():
     with pytest.raises(ValueError, match='^no samples: a run needs at least one$'):
         MetricsAccumulator().result()
