@@ -91,18 +91,18 @@ def _measure(graph, steps: int, model) -> dict:
 
     from quad_bg_sim.bondgraph import codegen
     from quad_bg_sim.bondgraph.equations import derive
-    from quad_bg_sim.bondgraph.integrate import make_solver, METHODS
-    from quad_bg_sim.bondgraph.native import NativeRosenbrock
+    from quad_bg_sim.bondgraph.integrate import make_solver
+    from quad_bg_sim.bondgraph.native import kernel_for
     t0 = time.perf_counter()
     eqs = derive(graph)
     t1 = time.perf_counter()
-    code = codegen.compile_equations(eqs, native=False)
+    code = codegen.compile_equations(eqs)
     t2 = time.perf_counter()
-    built = codegen.compile_equations(eqs, native=True)
+    built = kernel_for(codegen.compile_equations(eqs))
     t3 = time.perf_counter()
-    loaded = codegen.compile_equations(eqs, native=True)
+    loaded = kernel_for(codegen.compile_equations(eqs))
     t4 = time.perf_counter()
-    kernel = loaded.native if built.native is not None else None
+    kernel = loaded if built is not None else None
     P = np.array([graph.parameters[p] for p in eqs.parameters])
     u = np.zeros(len(eqs.inputs))
     for i, name in enumerate(eqs.inputs):
@@ -133,7 +133,9 @@ def _measure(graph, steps: int, model) -> dict:
     if kernel is None:
         return out
     bound = kernel.bind(np.ascontiguousarray(u, dtype=float), np.ascontiguousarray(P))
-    native = NativeRosenbrock(bound, METHODS['ros2'].tableau, 'ros2', 0.0, y0, 1e-3)
+    native = make_solver('ros2', lambda t, y: code.rhs(t, y, u, P),
+                         lambda t, y: code.jac(t, y, u, P), 0.0, y0, 1e-3, kernel=bound,
+                         autonomous=True)
     out['c_step_s'] = _median_batch(native.step, steps, before=lambda: native.reset(0.0, y0))
     y = native.y
     out['c_bonds_s'] = _median_batch(lambda: bound.bonds(0.0, y), steps)

@@ -146,7 +146,7 @@ def primitives(model_id: str, number: int = 2000) -> dict:
         solve, a whole ros2 step and a whole ``Plant.step`` of a ``Plant(native=False)``;
         ``c`` (None when no kernel was built): the C kernel's rhs, Jacobian and bonds
         (``NativeKernel``, fresh arrays), the bound kernel's bonds, group powers and stored
-        energy (``BoundKernel``, what a plant calls), a whole ``NativeRosenbrock`` step and a
+        energy (``BoundKernel``, what a plant calls), a whole ros2 step on the kernel and a
         whole ``Plant.step`` of a native plant. A figure that could not be taken is its error
         line.
     """
@@ -182,13 +182,14 @@ def primitives(model_id: str, number: int = 2000) -> dict:
         },
         'c': None,
     }
-    kernel = code.native
+    kernel = d.kernel
     if kernel is None:
         return out
     native = Plant(model, step=1e-3)
     bound = native.native
     out['c'] = {
-        'solver': type(native.solver).__name__,
+        'solver': f'{type(native.solver).__name__} on the C kernel'
+        if native.solver.kernel is not None else type(native.solver).__name__,
         'rhs_us': _per_call(lambda: kernel.rhs(0.0, y, u, P), number),
         'jac_us': _per_call(lambda: kernel.jac(0.0, y, u, P), number),
         'bonds_us': _per_call(lambda: kernel.bonds(0.0, y, u, P), number),

@@ -180,7 +180,7 @@ class Session:
             'setup_s': self.t_setup - self.t_import, 'loop_s': self.loop_s,
             'step_s': self.step_s, 'control_s': self.control_s, 'record_s': self.record_s,
             'kernel': 'python' if plant.native is None else 'c',
-            'native_solver': type(solver).__name__ == 'NativeRosenbrock',
+            'native_solver': solver.kernel is not None,
             'physics_steps': int(round(plant.t / args.step)),
             'n_states': len(plant.equations.states), 'nfev': solver.nfev,
             'njev': solver.njev, 'nlu': solver.nlu, 'contact_switches': plant.contact_switches,

@@ -25,9 +25,8 @@ import numpy as np
 
 from .bondgraph.codegen import compile_graph, CompiledEquations
 from .bondgraph.equations import equation_layout, EquationLayout
-from .bondgraph.integrate import (DEFAULT_METHOD, make_solver, METHODS, ReferenceSolver,
-                                  RosenbrockSolver)
-from .bondgraph.native import NativeRosenbrock
+from .bondgraph.integrate import DEFAULT_METHOD, make_solver, METHODS
+from .bondgraph.native import kernel_for, NativeKernel
 from .contact import LegContact
 from .models import build_model, Model
 
@@ -37,7 +36,6 @@ class SimulationError(RuntimeError):
 
 
 _NO_GUARD = contextlib.nullcontext()
-REFERENCE_METHODS = {name for name, cls in METHODS.items() if issubclass(cls, ReferenceSolver)}
 
 
 @dataclass(frozen=True)
@@ -46,13 +44,15 @@ class Derived:
     A model structure's equations and generated code (shared by plants of one model id).
 
     ``power_matrix`` (groups × bonds) maps the bonds' e·f products to the group powers.
-    ``code`` holds the generated Python programs and, where it was built, their C kernel.
+    ``code`` holds the generated Python programs and ``kernel``, where it was built, their C
+    kernel.
     """
 
     equations: EquationLayout
     code: CompiledEquations
     power_matrix: np.ndarray
     power_names: tuple[str, ...]
+    kernel: NativeKernel | None
 
     def powers(self, t: float, y: np.ndarray, u: np.ndarray, P: np.ndarray) -> np.ndarray:
         """Group powers [W] at a state, in the order of ``power_names`` (Python programs)."""
@@ -104,7 +104,8 @@ def derived_for(model_id: str, structure: tuple[str, ...]) -> Derived:
     """Load (or derive and generate) the code once per model structure; parameters stay symbols."""
     model = build_model(model_id)
     names, matrix = _power_groups(model)
-    return Derived(equation_layout(model.graph), compile_graph(model.graph), matrix, names)
+    code = compile_graph(model.graph)
+    return Derived(equation_layout(model.graph), code, matrix, names, kernel_for(code))
 
 
 def _structure(model: Model) -> tuple[str, ...]:
@@ -135,9 +136,9 @@ class Plant:
         self.equations = eqs
         self.P = np.array([model.graph.parameters[p] for p in eqs.parameters])
         self.u = np.zeros(len(eqs.inputs))
-        code, u, P = self.derived.code, self.u, self.P
+        code, kernel, u, P = self.derived.code, self.derived.kernel, self.u, self.P
         # Functions of (t, y) with this plant's inputs and parameters.
-        self.native = code.native.bind(u, P) if native and code.native is not None else None
+        self.native = kernel.bind(u, P) if native and kernel is not None else None
         if self.native is not None:
             self.native.set_power_weights(self.derived.power_matrix)
             self._bonds, self._group_powers = self.native.bonds, self.native.group_powers
@@ -217,19 +218,16 @@ class Plant:
             self.u[self._stance_idx[leg]] = 1.0
         code, P, u = self.derived.code, self.P, self.u
         options = dict(self._solver_options)
-        if self.method not in REFERENCE_METHODS:
+        method = METHODS.get(self.method)
+        if method is None or method.autonomous_option:
             # Inputs are held over each step and no model element reads t: F is autonomous.
             options.setdefault('autonomous', True)
-        cls = METHODS.get(self.method)
-        if self.native is not None and isinstance(cls, type) \
-                and issubclass(cls, RosenbrockSolver) and options == {'autonomous': True}:
-            self.solver = NativeRosenbrock(self.native, cls.tableau, self.method, 0.0, y,
-                                           self._step)
-        else:
-            rhs, jac = code.rhs, code.jac
-            self.solver = make_solver(self.method, lambda t, yy: rhs(t, yy, u, P),
-                                      lambda t, yy: jac(t, yy, u, P), 0.0, y, self._step,
-                                      **options)
+        # The method steps on the C kernel where it can with these options (see
+        # FixedStepSolver.steps_on_kernel), else on the Python programs.
+        rhs, jac = code.rhs, code.jac
+        self.solver = make_solver(self.method, lambda t, yy: rhs(t, yy, u, P),
+                                  lambda t, yy: jac(t, yy, u, P), 0.0, y, self._step,
+                                  kernel=self.native, **options)
         self.energies = np.zeros(len(self.power_names))
         self._powers = self._group_powers(0.0, y)
         self._powers_fresh = True

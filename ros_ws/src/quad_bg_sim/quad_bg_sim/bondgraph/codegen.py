@@ -17,6 +17,9 @@ Arguments of every generated function: ``t`` (float), ``y`` (states), ``u`` (inp
 An entry is used only when it is the user's own file (:mod:`.cache`), names the structure it was
 generated for, matches the sha256 stored with it and, parsed, contains nothing but what the
 printer writes (:func:`check_generated`); otherwise it is regenerated, with one line on stderr.
+
+This module only generates and compiles the Python programs; :mod:`.native` compiles the same
+programs to C (:func:`.native.kernel_for`), and nothing here steps or loads a kernel.
 """
 
 import ast
@@ -36,7 +39,6 @@ from sympy.printing.pycode import PythonCodePrinter
 from . import cache
 from .equations import derive, equation_layout, StateEquations, T
 from .graph import BondGraph
-from .native import load_kernel, NativeKernel
 
 # Bump when the generated code or the entry format changes, so old cache entries are not used.
 CODE_VERSION = 5
@@ -328,9 +330,10 @@ class CompiledEquations:
 
     ``rhs(t, y, u, P)`` → ndarray (n,), the state rates; ``jac(t, y, u, P)`` → ndarray (n, n);
     ``bonds(t, y, u, P)`` → ndarray (2 m,): the efforts then the flows of the m bonds;
-    ``energy(t, y, u, P)`` → [stored energy]. ``native`` is the same programs compiled to C
-    (:mod:`.native`), or None where they could not be built; the callables above are the
-    Python programs either way.
+    ``energy(t, y, u, P)`` → [stored energy]. ``programs`` holds the generated sources and
+    ``flat``, the Jacobian's non-zero flat indices; with ``stem`` (the cache file name: model
+    name and structure key) and ``cache_folder`` (the code cache they were read from or written
+    to, None without one) it is what :func:`.native.kernel_for` compiles to C.
     """
 
     rhs: Callable
@@ -340,7 +343,9 @@ class CompiledEquations:
     sources: dict[str, str]
     n_states: int
     n_bonds: int
-    native: NativeKernel | None = None
+    programs: dict
+    stem: str
+    cache_folder: Path | None
 
 
 def _generate(eqs: StateEquations) -> dict:
@@ -405,16 +410,12 @@ def _functions(code: dict) -> dict[str, Callable]:
     return {k: compile_source(code[k], fname) for k, fname in _SOURCES.items()}
 
 
-def compile_equations(eqs: StateEquations, native: bool = True) -> CompiledEquations:
-    """
-    Generate (or load from the cache) and compile the model's functions.
-
-    :param native: also build (or load) the C kernel of the same programs.
-    """
-    return _compile(eqs.graph, lambda: eqs, len(eqs.states), native)
+def compile_equations(eqs: StateEquations) -> CompiledEquations:
+    """Generate (or load from the cache) and compile the model's functions."""
+    return _compile(eqs.graph, lambda: eqs, len(eqs.states))
 
 
-def compile_graph(graph: BondGraph, native: bool = True) -> CompiledEquations:
+def compile_graph(graph: BondGraph) -> CompiledEquations:
     """
     :func:`compile_equations` of ``derive(graph)``, deriving only when the cache has no entry.
 
@@ -425,11 +426,11 @@ def compile_graph(graph: BondGraph, native: bool = True) -> CompiledEquations:
     :raises BondGraphError: when deriving, for any problem of the graph.
     """
     layout = equation_layout(graph)
-    return _compile(graph, lambda: derive(graph), len(layout.states), native)
+    return _compile(graph, lambda: derive(graph), len(layout.states))
 
 
-def _compile(graph: BondGraph, equations: Callable[[], StateEquations], n: int,
-             native: bool) -> CompiledEquations:
+def _compile(graph: BondGraph, equations: Callable[[], StateEquations],
+             n: int) -> CompiledEquations:
     stem = _stem(graph)      # the structure's hash, once
     folder = cache_dir()
     path = folder / f'{stem}.json' if folder else None
@@ -458,6 +459,4 @@ def _compile(graph: BondGraph, equations: Callable[[], StateEquations], n: int,
     return CompiledEquations(
         rhs=functions['rhs'], jac=jac, bonds=functions['bonds'], energy=functions['energy'],
         sources={k: code[k] for k in ('rhs', 'jac', 'bonds', 'energy')},
-        n_states=n, n_bonds=len(graph.bonds),
-        native=load_kernel(code, n, len(graph.bonds), folder, stem)
-        if native else None)
+        n_states=n, n_bonds=len(graph.bonds), programs=code, stem=stem, cache_folder=folder)

@@ -12,6 +12,9 @@ damped in a single step instead of ringing.
 The API follows ``scipy.integrate._ivp``: one class per method, a public :meth:`step` wrapping a
 private ``_step_impl``, state in ``t``, ``y`` and ``status``, work counters ``nfev``, ``njev`` and
 ``nlu``, and a :data:`METHODS` dict that a parameter selects from (see :func:`make_solver`).
+A Rosenbrock method can take its whole step on a compiled kernel (a :class:`RosenbrockKernel`,
+such as the C kernels of :mod:`.native`): the same class and the same advance loop, with
+``_step_impl`` handing the step to the kernel.
 
 Every Rosenbrock method is written in the form that needs no Jacobian-vector product (Hairer and
 Wanner, Solving ODEs II, section IV.7, eq. 7.25; the form KPP uses)::
@@ -25,7 +28,7 @@ with J = dF/dy(t, y) evaluated once per step.
 
 from dataclasses import dataclass
 import math
-from typing import Callable, ClassVar
+from typing import Callable, ClassVar, Mapping, Protocol
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -33,6 +36,25 @@ from scipy.linalg import get_lapack_funcs
 
 RightHandSide = Callable[[float, np.ndarray], np.ndarray]
 Jacobian = Callable[[float, np.ndarray], np.ndarray]
+
+
+class RosenbrockKernel(Protocol):
+    """
+    Compiled right-hand side and Jacobian that take whole autonomous Rosenbrock steps.
+
+    The inputs and parameters are bound to the kernel (see :meth:`.native.NativeKernel.bind`).
+    """
+
+    def rosenbrock_stepper(self, tableau: 'RosenbrockTableau',
+                           name: str) -> Callable[[float, float, np.ndarray], np.ndarray]:
+        """
+        Return ``step(t, h, y) -> y_new``, one step of the method ``tableau`` with F autonomous.
+
+        ``y_new`` is a fresh array. ``step`` raises :class:`numpy.linalg.LinAlgError` for a
+        singular iteration matrix and :class:`FloatingPointError` for a non-finite new state
+        (naming the method ``name``).
+        """
+
 
 # Relative size of the time increment of the forward difference for dF/dt: the square root of
 # the machine epsilon balances truncation against cancellation.
@@ -191,6 +213,10 @@ class FixedStepSolver:
     valid. After a failure ``status`` is ``'failed'`` and ``t`` and ``y`` keep the last good
     values; :meth:`reset` resumes. The counters accumulate over resets.
 
+    Subclasses implement ``_step_impl(t, y, h) -> y_new``; the one advance loop around it
+    (``_advance``) checks the status, marks a failure, rejects a non-finite new state (unless
+    ``_step_impl`` checks that itself: ``_checks_finite``) and moves ``t`` and ``y``.
+
     :param fun: right-hand side ``fun(t, y) -> ndarray, shape (n,)``.
     :param jac: Jacobian ``jac(t, y) -> ndarray, shape (n, n)``, ``d fun / d y``.
     :param t0: initial time [s].
@@ -202,6 +228,13 @@ class FixedStepSolver:
 
     name: ClassVar[str] = ''
     order: ClassVar[int] = 0
+    # Whether the ``autonomous`` option changes the steps (the reference methods accept it only
+    # so that every method takes the same options).
+    autonomous_option: ClassVar[bool] = False
+    # The compiled kernel the steps run on, or None: they run on ``fun`` and ``jac``.
+    kernel: RosenbrockKernel | None = None
+    # True when ``_step_impl`` raises FloatingPointError for a non-finite new state itself.
+    _checks_finite: bool = False
 
     def __init__(self, fun: RightHandSide, jac: Jacobian, t0: float, y0: np.ndarray,
                  h: float) -> None:
@@ -221,6 +254,16 @@ class FixedStepSolver:
         self.nfev += 1
         _check_shape(jac(self.t, self.y), (self.n, self.n), 'jac(t0, y0)')
         self.njev += 1
+
+    @classmethod
+    def steps_on_kernel(cls, options: Mapping[str, object]) -> bool:
+        """
+        Whether the method with these options takes its steps on a compiled kernel.
+
+        :param options: the keyword options the method would be built with (see
+            :func:`make_solver`).
+        """
+        return False
 
     @property
     def h(self) -> float:
@@ -286,7 +329,7 @@ class FixedStepSolver:
         except Exception:
             self.status = 'failed'
             raise
-        if not np.isfinite(y_new).all():
+        if not self._checks_finite and not np.isfinite(y_new).all():
             self.status = 'failed'
             raise FloatingPointError(
                 f'{self.name}: non-finite state after the step from t={self.t!r} s with '
@@ -304,7 +347,9 @@ class RosenbrockSolver(FixedStepSolver):
 
     The dF/dt term is included: from ``dfdt`` if given, else by a forward difference in t (one
     more F evaluation per step). With ``autonomous=True`` it is left out, which is exact when F
-    does not depend on t, as for a model whose inputs are held constant over each step.
+    does not depend on t, as for a model whose inputs are held constant over each step. With a
+    ``kernel`` (autonomous F only, no ``dfdt``) each step is the kernel's: the same operations
+    in compiled code; ``fun`` and ``jac`` are then only checked at ``(t0, y0)``.
 
     :param fun: right-hand side ``fun(t, y) -> ndarray, shape (n,)``.
     :param jac: Jacobian ``jac(t, y) -> ndarray, shape (n, n)``.
@@ -314,18 +359,25 @@ class RosenbrockSolver(FixedStepSolver):
     :param autonomous: F does not depend on t: skip the dF/dt term.
     :param dfdt: optional ``dfdt(t, y) -> ndarray, shape (n,)``, the partial derivative of F
         in t.
-    :raises ValueError: on a bad ``t0``, ``y0`` or ``h``, or if ``fun``, ``jac`` or ``dfdt``
-        return the wrong shape at ``(t0, y0)``.
+    :param kernel: optional compiled kernel of the same F and Jacobian to step on (see
+        :meth:`steps_on_kernel`).
+    :raises ValueError: on a bad ``t0``, ``y0`` or ``h``, if ``fun``, ``jac`` or ``dfdt``
+        return the wrong shape at ``(t0, y0)``, or for a ``kernel`` with a non-autonomous F or
+        a ``dfdt``.
     """
 
     tableau: ClassVar[RosenbrockTableau]
+    autonomous_option = True
 
     def __init__(self, fun: RightHandSide, jac: Jacobian, t0: float, y0: np.ndarray,
                  h: float, *, autonomous: bool = False,
-                 dfdt: RightHandSide | None = None) -> None:
+                 dfdt: RightHandSide | None = None,
+                 kernel: RosenbrockKernel | None = None) -> None:
         super().__init__(fun, jac, t0, y0, h)
         if autonomous and dfdt is not None:
             raise ValueError('dfdt is given but autonomous=True says F does not depend on t')
+        if kernel is not None and not autonomous:
+            raise ValueError('a compiled kernel steps an autonomous F only (autonomous=True)')
         self.autonomous = bool(autonomous)
         self.dfdt = dfdt
         n = self.n
@@ -351,8 +403,32 @@ class RosenbrockSolver(FixedStepSolver):
         # LAPACK getrf/getrs called directly: lu_factor/lu_solve add about 8 us per call of
         # argument checking, which at 1 kHz is a large share of the step.
         self._getrf, self._getrs = get_lapack_funcs(('getrf', 'getrs'), (self._w,))
+        self.kernel = kernel
+        self._kernel_step = None
+        if kernel is not None:
+            self._kernel_step = kernel.rosenbrock_stepper(tab, self.name)
+            self._checks_finite = True
+            # F evaluations per step: a stage at the same point as the one before reuses its F.
+            self._kernel_nfev = sum(self._new_f)
+
+    @classmethod
+    def steps_on_kernel(cls, options: Mapping[str, object]) -> bool:
+        """
+        Whether the method with these options takes its steps on a compiled kernel.
+
+        A kernel steps the autonomous form with no other option: ``{'autonomous': True}``.
+
+        :param options: the keyword options the method would be built with.
+        """
+        return dict(options) == {'autonomous': True}
 
     def _step_impl(self, t: float, y: np.ndarray, h: float) -> np.ndarray:
+        if self._kernel_step is not None:
+            y_new = self._kernel_step(t, h, y)
+            self.njev += 1
+            self.nlu += 1
+            self.nfev += self._kernel_nfev
+            return y_new
         w = self._w
         np.negative(self.jac(t, y), out=w)
         self.njev += 1
@@ -510,9 +586,10 @@ DEFAULT_METHOD = 'ros2'
 
 
 def make_solver(method: str, fun: RightHandSide, jac: Jacobian, t0: float, y0: np.ndarray,
-                h: float, **options: object) -> FixedStepSolver:
+                h: float, kernel: RosenbrockKernel | None = None,
+                **options: object) -> FixedStepSolver:
     """
-    Build the stepper that ``method`` names.
+    Build the stepper that ``method`` names, on a compiled kernel where the method can use one.
 
     :param method: a key of :data:`METHODS`.
     :param fun: right-hand side ``fun(t, y) -> ndarray, shape (n,)``.
@@ -520,6 +597,9 @@ def make_solver(method: str, fun: RightHandSide, jac: Jacobian, t0: float, y0: n
     :param t0: initial time [s].
     :param y0: initial state, shape (n,).
     :param h: step [s], positive.
+    :param kernel: optional compiled kernel of ``fun`` and ``jac``: the steps run on it when
+        the method's :meth:`~FixedStepSolver.steps_on_kernel` accepts ``options``, else on
+        ``fun`` and ``jac``.
     :param options: keyword options of the method's class (``autonomous``, ``dfdt`` for the
         Rosenbrock methods; ``rtol``, ``atol`` for the reference ones).
     :return: the stepper, positioned at ``(t0, y0)``.
@@ -531,4 +611,6 @@ def make_solver(method: str, fun: RightHandSide, jac: Jacobian, t0: float, y0: n
         valid = ', '.join(repr(name) for name in METHODS)
         raise ValueError(
             f'unknown integration method {method!r}; valid methods: {valid}') from None
+    if kernel is not None and cls.steps_on_kernel(options):
+        return cls(fun, jac, t0, y0, h, kernel=kernel, **options)
     return cls(fun, jac, t0, y0, h, **options)

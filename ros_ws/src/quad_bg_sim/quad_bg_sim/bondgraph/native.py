@@ -1,5 +1,5 @@
 """
-The generated programs compiled to C, and a Rosenbrock stepper running on them.
+The generated programs compiled to C, with whole Rosenbrock steps for the solver template.
 
 The straight-line Python programs of :mod:`.codegen` are the single source: each is parsed with
 :mod:`ast` and printed as a C function with the same operations in the same order (so the two
@@ -7,7 +7,9 @@ agree to rounding, and a test checks they do). A small fixed runtime adds what a
 needs: the dense Jacobian, an LU factorisation with partial pivoting, the Rosenbrock stages of
 any tableau of :mod:`.integrate`, and the group powers of an energy bookkeeping (a sparse
 weighting of the bonds' e·f products). One Python call then advances one step: per step of the
-planar quadruped about 10 µs instead of about 110 µs of interpreted Python.
+planar quadruped about 10 µs instead of about 110 µs of interpreted Python. A bound kernel is a
+:class:`.integrate.RosenbrockKernel`: the Rosenbrock methods of :mod:`.integrate` given one as
+``kernel`` take their steps on it (:meth:`BoundKernel.rosenbrock_stepper`).
 
 The library is built with the system C compiler (``$CC``, else ``cc``) into the code cache
 (:func:`.codegen.cache_dir`, keyed by the graph's structure, so a model compiles once per
@@ -15,12 +17,14 @@ machine) and loaded with :mod:`ctypes`: no dependency beyond the standard librar
 library is loaded only when it is the user's own file (:mod:`.cache`) and its bytes match the
 sha256 in the small JSON file written next to it after the build (``<library>.sha256``);
 otherwise it is rebuilt, with one line on stderr. Where no compiler works, or
-``QUAD_BG_SIM_NATIVE=0``, :func:`load_kernel` returns ``None`` (after a one-line note on stderr)
-and the Python programs are used.
+``QUAD_BG_SIM_NATIVE=0``, :func:`load_kernel` (and :func:`kernel_for`, the same for a
+:class:`.codegen.CompiledEquations`) returns ``None`` (after a one-line note on stderr) and the
+Python programs are used.
 """
 
 import ast
 import ctypes
+from functools import partial
 import json
 import os
 from pathlib import Path
@@ -28,11 +32,15 @@ import shutil
 import subprocess
 import sys
 import tempfile
+from typing import Callable, TYPE_CHECKING
 
 import numpy as np
 
 from . import cache
-from .integrate import FixedStepSolver, RosenbrockTableau
+from .integrate import RosenbrockTableau
+
+if TYPE_CHECKING:
+    from .codegen import CompiledEquations
 
 # Bump when the generated C changes, so old libraries are not loaded.
 NATIVE_VERSION = 2
@@ -486,7 +494,17 @@ class BoundKernel:
                             self._groups, self._powers_p, self._bonds_p)
         return self._powers.copy()
 
-    def rosenbrock(self, stepper: 'NativeRosenbrock', t: float, h: float,
+    def rosenbrock_stepper(self, tableau: RosenbrockTableau,
+                           name: str) -> Callable[[float, float, np.ndarray], np.ndarray]:
+        """
+        Return ``step(t, h, y) -> y_new``: :meth:`rosenbrock` with a workspace of its own.
+
+        :param tableau: the method.
+        :param name: the method's name, for the error messages.
+        """
+        return partial(self.rosenbrock, RosenbrockWorkspace(tableau, name, self.n_states))
+
+    def rosenbrock(self, stepper: 'RosenbrockWorkspace', t: float, h: float,
                    y: np.ndarray) -> np.ndarray:
         """
         One autonomous Rosenbrock step of ``stepper``'s method, with its workspace.
@@ -514,47 +532,21 @@ def packed_tableau(tableau: RosenbrockTableau) -> np.ndarray:
          np.array(tableau.new_evaluations, dtype=float)]), dtype=float)
 
 
-class NativeRosenbrock(FixedStepSolver):
+class RosenbrockWorkspace:
     """
-    An autonomous Rosenbrock method stepped by a :class:`BoundKernel`.
+    The packed tableau and the buffers of one stepper's ``qbg_rosenbrock`` calls.
 
-    The steps of :class:`.integrate.RosenbrockSolver` with ``autonomous=True`` (a test checks
-    they agree to rounding), for a model whose inputs and parameters are the arrays the kernel
-    is bound to.
+    One per stepper, so steppers in several threads do not meet.
     """
 
-    def __init__(self, kernel: BoundKernel, tableau: RosenbrockTableau, name: str, t0: float,
-                 y0: np.ndarray, h: float) -> None:
-        self.kernel = kernel
+    def __init__(self, tableau: RosenbrockTableau, name: str, n_states: int) -> None:
         self.name = name
-        self.order = tableau.order
         self.n_stages = tableau.stages
         self._tableau = packed_tableau(tableau)
         self.tableau_p = _address(self._tableau)
-        # F evaluations per step: a stage at the same point as the one before reuses its F.
-        self._nfev = int(self._tableau[-tableau.stages:].sum())
-        n = kernel.n_states
+        n = n_states
         self._work, self.work_p = _buffer(n * n + (tableau.stages + 2) * n)
         self._pivots, self.pivots_p = _buffer(n, np.intc)
-        u, P, whole = kernel.u, kernel.P, kernel.kernel
-        super().__init__(lambda t, y: whole.rhs(t, y, u, P), lambda t, y: whole.jac(t, y, u, P),
-                         t0, y0, h)
-
-    def _advance(self, h: float) -> None:
-        # The base class's, less its finiteness check: the kernel makes it.
-        if self.status != 'running':
-            raise RuntimeError(
-                f'{self.name} solver failed at t={self.t!r}; call reset() before stepping')
-        try:
-            y_new = self.kernel.rosenbrock(self, self.t, h, self.y)
-        except Exception:
-            self.status = 'failed'
-            raise
-        self.njev += 1
-        self.nlu += 1
-        self.nfev += self._nfev
-        self.t += h
-        self.y = y_new
 
 
 _notes: set[str] = set()
@@ -608,3 +600,15 @@ def load_kernel(code: dict, n_states: int, n_bonds: int, folder: Path | None,
     except (OSError, TranslationError) as exc:
         _note(f'native kernel for {stem.split("-")[0]} not built ({exc})')
         return None
+
+
+def kernel_for(compiled: 'CompiledEquations') -> NativeKernel | None:
+    """
+    :func:`load_kernel` of a model's generated programs, in the code cache they came from.
+
+    :param compiled: the programs (:func:`.codegen.compile_equations` or
+        :func:`.codegen.compile_graph`).
+    :return: the kernel, or None when native kernels are disabled or cannot be built.
+    """
+    return load_kernel(compiled.programs, compiled.n_states, compiled.n_bonds,
+                       compiled.cache_folder, compiled.stem)

@@ -29,14 +29,14 @@ def test_layout_is_the_order_derive_gives(textbook):
 
 def test_a_warm_cache_skips_the_derivation(textbook, cache, monkeypatch):
     graph = textbook.dc_motor()
-    cold = codegen.compile_graph(graph, native=False)
+    cold = codegen.compile_graph(graph)
     assert len(list(cache.glob('motor-*.json'))) == 1
 
     def no_derive(_graph):
         raise AssertionError('derived although the cache holds the code')
 
     monkeypatch.setattr(codegen, 'derive', no_derive)
-    warm = codegen.compile_graph(textbook.dc_motor(), native=False)
+    warm = codegen.compile_graph(textbook.dc_motor())
     assert warm.sources == cold.sources
     P = np.array([graph.parameters[p] for p in equation_layout(graph).parameters])
     y, u = np.array([0.1, -0.2, 0.3]), np.array([12.0])
@@ -44,21 +44,21 @@ def test_a_warm_cache_skips_the_derivation(textbook, cache, monkeypatch):
 
 
 def test_another_structure_is_another_entry(textbook, cache):
-    codegen.compile_graph(textbook.mass_spring_damper(), native=False)
-    codegen.compile_graph(textbook.mass_spring_damper(m=7.0), native=False)  # values: same key
+    codegen.compile_graph(textbook.mass_spring_damper())
+    codegen.compile_graph(textbook.mass_spring_damper(m=7.0))  # values: same key
     assert len(list(cache.glob('msd-*.json'))) == 1
     changed = textbook.mass_spring_damper()
     changed.add('R', 'extra', r='b')
     changed.connect('v', 'extra')
-    codegen.compile_graph(changed, native=False)
+    codegen.compile_graph(changed)
     assert len(list(cache.glob('msd-*.json'))) == 2
 
 
 def test_a_damaged_entry_is_regenerated(textbook, cache):
-    first = codegen.compile_graph(textbook.rc(), native=False)
+    first = codegen.compile_graph(textbook.rc())
     entry, = cache.glob('rc-*.json')
     entry.write_text('{"rhs": ')
-    again = codegen.compile_graph(textbook.rc(), native=False)
+    again = codegen.compile_graph(textbook.rc())
     assert again.sources == first.sources
     assert entry.read_text().startswith('{"rhs": "def rhs')
 
@@ -68,8 +68,8 @@ def test_no_cache_derives_every_time(textbook, monkeypatch):
     calls = []
     real = codegen.derive
     monkeypatch.setattr(codegen, 'derive', lambda g: calls.append(g) or real(g))
-    codegen.compile_graph(textbook.rc(), native=False)
-    codegen.compile_graph(textbook.rc(), native=False)
+    codegen.compile_graph(textbook.rc())
+    codegen.compile_graph(textbook.rc())
     assert len(calls) == 2
 
 
@@ -85,7 +85,7 @@ def no_derivation(monkeypatch):
 
 
 def test_entries_are_private_files_in_a_private_directory(textbook, cache):
-    codegen.compile_graph(textbook.rc(), native=False)
+    codegen.compile_graph(textbook.rc())
     entry, = cache.glob('rc-*.json')
     assert stat.S_IMODE(cache.stat().st_mode) == 0o700
     assert stat.S_IMODE(entry.stat().st_mode) == 0o600
@@ -107,12 +107,12 @@ def untrusted_directory(folder, how):
 @pytest.mark.parametrize('how', ['others may write', 'another owner'])
 def test_an_untrusted_directory_is_not_used(textbook, cache, capsys, monkeypatch, how):
     reason = untrusted_directory(cache, how)
-    cold = codegen.compile_graph(textbook.rc(), native=False)
+    cold = codegen.compile_graph(textbook.rc())
     assert warning_lines(capsys) == [f'quad_bg_sim: code cache {cache} is not used ({reason});'
                                      ' using a private temporary cache']
     assert list(cache.iterdir()) == []
     no_derivation(monkeypatch)   # the private temporary cache serves the rest of the process
-    warm = codegen.compile_graph(textbook.rc(), native=False)
+    warm = codegen.compile_graph(textbook.rc())
     assert warm.sources == cold.sources and warning_lines(capsys) == []
 
 
@@ -135,12 +135,12 @@ def tamper(entry, marker, rehash):
 ])
 def test_a_tampered_entry_is_not_executed_and_is_regenerated(textbook, cache, capsys, tmp_path,
                                                              rehash, reason):
-    first = codegen.compile_graph(textbook.rc(), native=False)
+    first = codegen.compile_graph(textbook.rc())
     entry, = cache.glob('rc-*.json')
     marker = tmp_path / 'owned'
     tamper(entry, marker, rehash)
     capsys.readouterr()
-    again = codegen.compile_graph(textbook.rc(), native=False)
+    again = codegen.compile_graph(textbook.rc())
     again.rhs(0.0, [1.0], [], [2.0, 0.5])
     assert not marker.exists()
     line, = warning_lines(capsys)
@@ -151,13 +151,13 @@ def test_a_tampered_entry_is_not_executed_and_is_regenerated(textbook, cache, ca
 
 
 def test_an_entry_of_another_structure_is_regenerated(textbook, cache, capsys):
-    codegen.compile_graph(textbook.rc(), native=False)
-    codegen.compile_graph(textbook.rl(), native=False)
+    codegen.compile_graph(textbook.rc())
+    codegen.compile_graph(textbook.rl())
     rc_entry, = cache.glob('rc-*.json')
     rl_entry, = cache.glob('rl-*.json')
     rc_entry.write_bytes(rl_entry.read_bytes())
     capsys.readouterr()
-    again = codegen.compile_graph(textbook.rc(), native=False)
+    again = codegen.compile_graph(textbook.rc())
     assert warning_lines(capsys) == [f'quad_bg_sim: code cache entry {rc_entry} rejected'
                                      ' (generated for another structure); regenerating']
     assert again.n_states == 1
@@ -166,7 +166,7 @@ def test_an_entry_of_another_structure_is_regenerated(textbook, cache, capsys):
 @pytest.mark.parametrize('how', ['others may write', 'another owner', 'a symbolic link'])
 def test_an_untrusted_entry_file_is_regenerated(textbook, cache, capsys, monkeypatch, tmp_path,
                                                 how):
-    codegen.compile_graph(textbook.rc(), native=False)
+    codegen.compile_graph(textbook.rc())
     entry, = cache.glob('rc-*.json')
     if how == 'others may write':
         entry.chmod(0o666)
@@ -185,7 +185,7 @@ def test_an_untrusted_entry_file_is_regenerated(textbook, cache, capsys, monkeyp
     calls = []
     real = codegen.derive
     monkeypatch.setattr(codegen, 'derive', lambda g: calls.append(g) or real(g))
-    codegen.compile_graph(textbook.rc(), native=False)
+    codegen.compile_graph(textbook.rc())
     assert len(calls) == 1
     assert warning_lines(capsys) == [f'quad_bg_sim: code cache entry {entry} rejected'
                                      f' ({reason}); regenerating']
@@ -227,5 +227,5 @@ def test_the_code_check_refuses_what_the_generator_never_writes(source, reason):
 
 
 def test_generated_code_runs_without_the_builtins(textbook, cache):
-    code = codegen.compile_graph(textbook.dc_motor(), native=False)
+    code = codegen.compile_graph(textbook.dc_motor())
     assert set(code.rhs.__globals__['__builtins__']) == {'abs', 'min', 'max'}

@@ -571,3 +571,68 @@ def test_bad_reference_options():
         for bad in (0.0, -1e-6, math.nan):
             with pytest.raises(ValueError, match=f'{option} must be a positive'):
                 make_solver('radau', fun, jac, 0.0, [1.0], 1e-3, **{option: bad})
+
+
+# --- Steps on a compiled kernel -------------------------------------------------------------
+
+
+class PythonKernel:
+    """A RosenbrockKernel written in Python: the reference method's step, or a planted one."""
+
+    def __init__(self, fun, jac, planted=None):
+        self.fun, self.jac, self.planted = fun, jac, planted
+        self.built = []
+
+    def rosenbrock_stepper(self, tableau, name):
+        self.built.append((tableau.name, name))
+        if self.planted is not None:
+            return self.planted
+        reference = make_solver(tableau.name, self.fun, self.jac, 0.0, [1.0, 0.0], 1e-3,
+                                autonomous=True)
+        return lambda t, h, y: reference._step_impl(t, y, h)
+
+
+@pytest.mark.parametrize('method', ROSENBROCK)
+def test_a_kernel_takes_the_steps_of_the_same_advance_loop(method):
+    fun, jac = oscillator(3.0, 0.2)
+    kernel = PythonKernel(fun, jac)
+    on_kernel = make_solver(method, fun, jac, 0.0, [1.0, 0.0], 1e-3, kernel=kernel,
+                            autonomous=True)
+    plain = make_solver(method, fun, jac, 0.0, [1.0, 0.0], 1e-3, autonomous=True)
+    assert on_kernel.kernel is kernel and plain.kernel is None
+    assert kernel.built == [(method, method)]
+    run(on_kernel, 20)
+    run(plain, 20)
+    assert on_kernel.advance_to(0.0205) == plain.advance_to(0.0205) == 1
+    assert on_kernel.t == plain.t and np.array_equal(on_kernel.y, plain.y)
+    assert (on_kernel.nfev, on_kernel.njev, on_kernel.nlu) == \
+        (plain.nfev, plain.njev, plain.nlu)
+
+
+def test_a_failing_kernel_step_fails_the_solver():
+    fun, jac = rc_problem()
+
+    def planted(t, h, y):
+        raise FloatingPointError('planted: non-finite state')
+    solver = make_solver('ros2', fun, jac, 0.0, [1.0], 1e-3, autonomous=True,
+                         kernel=PythonKernel(fun, jac, planted))
+    with pytest.raises(FloatingPointError, match='planted'):
+        solver.step()
+    assert solver.status == 'failed' and solver.t == 0.0 and solver.nfev == 1
+    with pytest.raises(RuntimeError, match='call reset'):
+        solver.step()
+
+
+def test_only_the_autonomous_rosenbrock_methods_step_on_a_kernel():
+    fun, jac = rc_problem()
+    for name, cls in METHODS.items():
+        assert cls.steps_on_kernel({'autonomous': True}) == (name in ROSENBROCK)
+        assert not cls.steps_on_kernel({})
+        assert not cls.steps_on_kernel({'autonomous': False})
+        assert cls.autonomous_option == (name in ROSENBROCK)
+    kernel = PythonKernel(fun, jac)
+    assert make_solver('radau', fun, jac, 0.0, [1.0], 1e-3, kernel=kernel).kernel is None
+    assert make_solver('ros2', fun, jac, 0.0, [1.0], 1e-3, kernel=kernel).kernel is None
+    assert kernel.built == []
+    with pytest.raises(ValueError, match='autonomous F only'):
+        METHODS['ros2'](fun, jac, 0.0, [1.0], 1e-3, kernel=kernel)

@@ -24,9 +24,17 @@ ROSENBROCK = [name for name, cls in METHODS.items() if issubclass(cls, Rosenbroc
 def compiled(graph):
     eqs = derive(graph)
     code = compile_equations(eqs)
-    assert code.native is not None, 'no C kernel: is a C compiler installed?'
+    kernel = native.kernel_for(code)
+    assert kernel is not None, 'no C kernel: is a C compiler installed?'
     P = np.array([graph.parameters[p] for p in eqs.parameters])
-    return eqs, code, P
+    return eqs, code, kernel, P
+
+
+def on_kernel(cls, code, bound, y0, h):
+    """Return the method ``cls`` stepping on the bound kernel (its u and P)."""
+    u, P = bound.u, bound.P
+    return cls(lambda t, y: code.rhs(t, y, u, P), lambda t, y: code.jac(t, y, u, P), 0.0, y0, h,
+               autonomous=True, kernel=bound)
 
 
 def random_point(eqs, seed):
@@ -39,14 +47,14 @@ def random_point(eqs, seed):
 @pytest.mark.parametrize('model', ['leg', 'biped_single', 'quad', 'quad3d'])
 def test_c_programs_equal_the_python_programs(model):
     m = build_model(model)
-    eqs, code, P = compiled(m.graph)
+    eqs, code, kernel, P = compiled(m.graph)
     for seed in range(3):
         y, u = random_point(eqs, seed)
         if m.walking:
             u[[eqs.inputs.index(f'stance_{leg}') for leg in m.legs]] = seed % 2
         for name in ('rhs', 'jac', 'bonds', 'energy'):
             python = np.asarray(getattr(code, name)(0.0, y, u, P))
-            c = np.asarray(getattr(code.native, name)(0.0, y, u, P))
+            c = np.asarray(getattr(kernel, name)(0.0, y, u, P))
             assert c.shape == python.shape
             # Same operations in the same order; only libm's last bit may differ.
             np.testing.assert_allclose(c, python, rtol=1e-12, atol=1e-12 * np.abs(python).max(),
@@ -69,28 +77,27 @@ def switching_contact():
 
 
 def test_switching_laws_take_both_branches():
-    eqs, code, P = compiled(switching_contact())
+    eqs, code, kernel, P = compiled(switching_contact())
     u = np.zeros(0)
     for q in (-0.01, 0.0, 0.01):
         for p in (-1.0, 0.0, 1.0):
             y = np.array([p, q]) if eqs.states[0].startswith('p_') else np.array([q, p])
             for name in ('rhs', 'jac', 'bonds', 'energy'):
                 np.testing.assert_array_equal(
-                    np.asarray(getattr(code.native, name)(0.0, y, u, P)),
+                    np.asarray(getattr(kernel, name)(0.0, y, u, P)),
                     np.asarray(getattr(code, name)(0.0, y, u, P)), err_msg=f'{name} {q} {p}')
 
 
 @pytest.mark.parametrize('method', ROSENBROCK)
 def test_native_steps_equal_the_python_steps(method):
     m = build_model('leg')
-    eqs, code, P = compiled(m.graph)
+    eqs, code, kernel, P = compiled(m.graph)
     y0, u = random_point(eqs, 7)
     y0 = np.array(eqs.initial, dtype=float)
     u = np.full(len(eqs.inputs), 40.0)
     python = METHODS[method](lambda t, y: code.rhs(t, y, u, P),
                              lambda t, y: code.jac(t, y, u, P), 0.0, y0, 1e-3, autonomous=True)
-    c = native.NativeRosenbrock(code.native.bind(u, P), METHODS[method].tableau, method, 0.0,
-                                y0, 1e-3)
+    c = on_kernel(METHODS[method], code, kernel.bind(u, P), y0, 1e-3)
     for _ in range(300):
         python.step()
         c.step()
@@ -118,11 +125,10 @@ def test_steps_agree_where_the_lu_factorisation_pivots():
 
 def test_a_step_replaces_y_and_non_finite_states_fail_the_solver():
     m = build_model('leg')
-    eqs, code, P = compiled(m.graph)
+    eqs, code, kernel, P = compiled(m.graph)
     u = np.zeros(len(eqs.inputs))
     y0 = np.array(eqs.initial, dtype=float)
-    solver = native.NativeRosenbrock(code.native.bind(u, P), METHODS['ros2'].tableau, 'ros2',
-                                     0.0, y0, 1e-3)
+    solver = on_kernel(METHODS['ros2'], code, kernel.bind(u, P), y0, 1e-3)
     kept = solver.y
     u[:] = 1e300
     solver.step()
@@ -140,21 +146,21 @@ def test_singular_iteration_matrix_is_reported(textbook, tab):
     # q' = -q/(R C) with R C = -h gamma: the iteration matrix I/(h gamma) - J is exactly 0.
     h = 1e-3
     graph = textbook.rc(r=-h * tab.gamma, c=1.0)
-    eqs, code, P = compiled(graph)
-    solver = native.NativeRosenbrock(code.native.bind(np.zeros(0), P), tab, tab.name, 0.0,
-                                     np.array(eqs.initial, dtype=float), h)
+    eqs, code, kernel, P = compiled(graph)
+    solver = on_kernel(METHODS[tab.name], code, kernel.bind(np.zeros(0), P),
+                       np.array(eqs.initial, dtype=float), h)
     with pytest.raises(np.linalg.LinAlgError, match='singular at t=0.0'):
         solver.step()
     assert solver.status == 'failed'
 
 
 def test_bound_kernel_refuses_arrays_it_cannot_read_in_place():
-    code = compiled(build_model('leg').graph)[1]
+    kernel = compiled(build_model('leg').graph)[2]
     with pytest.raises(ValueError, match='u must be a contiguous float array'):
-        code.native.bind(np.zeros(2, dtype=int), np.zeros(3))
+        kernel.bind(np.zeros(2, dtype=int), np.zeros(3))
     with pytest.raises(ValueError, match='P must be a contiguous float array'):
-        code.native.bind(np.zeros(2), np.zeros((3, 2))[:, 0])
-    bound = code.native.bind(np.zeros(2), np.zeros(3))
+        kernel.bind(np.zeros(2), np.zeros((3, 2))[:, 0])
+    bound = kernel.bind(np.zeros(2), np.zeros(3))
     with pytest.raises(ValueError, match='power matrix: 3 columns for'):
         bound.set_power_weights(np.zeros((2, 3)))
 
@@ -163,7 +169,7 @@ def test_plant_on_the_kernel_walks_as_the_python_plant():
     model = build_model('quad')
     plants = [Plant(model, native=flag) for flag in (True, False)]
     assert plants[0].native is not None and plants[1].native is None
-    assert isinstance(plants[0].solver, native.NativeRosenbrock)
+    assert plants[0].solver.kernel is plants[0].native
     currents = np.linspace(-300.0, 300.0, len(model.joints))
     for k in range(200):
         for plant in plants:
@@ -189,9 +195,9 @@ def test_plant_reports_a_failed_native_step_as_a_simulation_error():
 
 def test_reference_methods_and_options_step_in_python():
     model = build_model('leg')
-    assert not isinstance(Plant(model, method='radau').solver, native.NativeRosenbrock)
+    assert Plant(model, method='radau').solver.kernel is None
     plant = Plant(model, solver_options={'autonomous': False})
-    assert not isinstance(plant.solver, native.NativeRosenbrock)
+    assert plant.solver.kernel is None
 
 
 def test_unknown_constructs_are_named():
@@ -209,12 +215,29 @@ def run_python(code, **env):
 LOAD_LEG = (
     'from quad_bg_sim.bondgraph.codegen import compile_equations\n'
     'from quad_bg_sim.bondgraph.equations import derive\n'
+    'from quad_bg_sim.bondgraph.native import kernel_for\n'
     'from quad_bg_sim.models import build_model\n'
     'from quad_bg_sim.plant import Plant\n'
     'code = compile_equations(derive(build_model("leg").graph))\n'
-    'print("native" if code.native else "python")\n'
+    'print("native" if kernel_for(code) else "python")\n'
     'p = Plant(build_model("leg")); p.set_currents([5.0, 5.0]); p.step(10)\n'
     'print(p.joint_positions())\n')
+
+
+GENERATE_LEG = (
+    'import sys\n'
+    'from quad_bg_sim.bondgraph.codegen import compile_graph\n'
+    'from quad_bg_sim.models import build_model\n'
+    'compile_graph(build_model("leg").graph)\n'
+    'print("quad_bg_sim.bondgraph.native" in sys.modules)\n')
+
+
+def test_generating_the_equations_neither_imports_nor_builds_a_kernel(tmp_path):
+    cache = tmp_path / 'cache'
+    result = run_python(GENERATE_LEG, QUAD_BG_SIM_CACHE=str(cache))
+    assert result.returncode == 0, result.stderr
+    assert result.stdout == 'False\n'
+    assert list(cache.glob('leg-*.json')) and not list(cache.glob('*.so'))
 
 
 def test_without_a_compiler_the_python_programs_run_with_one_note(tmp_path):
