@@ -295,7 +295,7 @@ _PRIMITIVE_ROWS = (
     ('stored energy', 'energy_us', ('energy_us',)),
     ('LU factorisation (LAPACK getrf; C: inside the step)', 'getrf_us', None),
     ('LU solve (LAPACK getrs; C: inside the step)', 'getrs_us', None),
-    ('whole ros2 step (RosenbrockSolver / NativeRosenbrock)', 'solver_step_us',
+    ('whole ros2 step (RosenbrockSolver: Python programs / C kernel)', 'solver_step_us',
      ('solver_step_us',)),
     ('whole `Plant.step` (one physics step)', 'plant_step_us', ('plant_step_us',)),
 )
