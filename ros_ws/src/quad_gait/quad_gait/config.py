@@ -1,5 +1,12 @@
-"""Where the package's YAML data lives: installed share directory or the source tree."""
+"""
+Where the packages' YAML data live, and how the data files are read.
 
+:func:`config_path` is the one rule for all three packages (quad_gait, quad_bg_sim,
+quad_msgs_tools): their data files are in ``config/`` next to the Python package in a source
+checkout and in ``share/<package>/config`` once installed.
+"""
+
+import importlib.util
 import math
 import pathlib
 
@@ -7,42 +14,55 @@ import yaml
 
 PACKAGE = 'quad_gait'
 
-_HERE = pathlib.Path(__file__).resolve().parent
-# The source tree keeps config/ next to the Python package directory.
-_SOURCE_CONFIG = _HERE.parent / 'config'
-# Installed, this module is in <prefix>/lib/python3.X/site-packages/quad_gait and the data in
-# <prefix>/share/quad_gait/config.
-_PREFIX = _HERE.parents[3] if len(_HERE.parents) > 3 else _HERE
-_PREFIX_CONFIG = _PREFIX / 'share' / PACKAGE / 'config'
 
-
-def config_path(name: str) -> pathlib.Path:
+def config_path(name: str, package: str = PACKAGE) -> pathlib.Path:
     """
-    Return the path of a file in the package's config directory.
+    Return the path of a file in a package's config directory.
 
-    The installed ``share/quad_gait/config`` (found through the ament index) wins when the
-    package is installed and holds the file; otherwise the source tree's ``config/`` is used,
-    so the core also works from a plain checkout with ``PYTHONPATH=ros_ws/src/quad_gait``
-    (and an installed copy whose prefix is not on AMENT_PREFIX_PATH uses its own share/).
+    In order, the first that holds the file: the installed ``share/<package>/config`` found
+    through the ament index; the source tree's ``config/`` next to the Python package
+    (a plain checkout, e.g. ``PYTHONPATH=ros_ws/src/quad_gait``); the ``share/`` of the prefix
+    the package is installed in (installed, but the prefix is not on AMENT_PREFIX_PATH:
+    setup.bash not sourced). If none holds it, the source tree's path.
 
     :param name: file name inside config/, e.g. ``'gaits.yaml'``.
-    :return: the path (it may not exist if neither location has the file).
+    :param package: the package whose data it is (its Python package has the same name).
+    :return: the path (it may not exist if no location has the file).
     """
     try:
         from ament_index_python.packages import get_package_share_directory
-        share = pathlib.Path(get_package_share_directory(PACKAGE))
+        share = pathlib.Path(get_package_share_directory(package))
     except (ImportError, LookupError, OSError, ValueError):
-        # Not installed, or no AMENT_PREFIX_PATH: fall back to the checkout.
+        # Not installed, or no AMENT_PREFIX_PATH: fall back to the package's own tree.
         share = None
     if share is not None:
         installed = share / 'config' / name
         if installed.is_file():
             return installed
-    source = _SOURCE_CONFIG / name
-    if not source.is_file() and (_PREFIX_CONFIG / name).is_file():
-        # Installed but not on AMENT_PREFIX_PATH (setup.bash not sourced).
-        return _PREFIX_CONFIG / name
+    here = _package_directory(package)
+    if here is None:
+        return (share if share is not None else pathlib.Path(package)) / 'config' / name
+    # The source tree keeps config/ next to the Python package directory.
+    source = here.parent / 'config' / name
+    # Installed, the Python package is in <prefix>/lib/python3.X/site-packages/<package> and
+    # the data in <prefix>/share/<package>/config.
+    if not source.is_file() and len(here.parents) > 3:
+        prefixed = here.parents[3] / 'share' / package / 'config' / name
+        if prefixed.is_file():
+            return prefixed
     return source
+
+
+def _package_directory(package: str) -> pathlib.Path | None:
+    # The directory of the Python package ``package`` that an import would find (found, not
+    # imported: the data of a higher package may be looked up without importing it).
+    try:
+        spec = importlib.util.find_spec(package)
+    except (ImportError, ValueError):
+        return None
+    if spec is None or not spec.submodule_search_locations:
+        return None
+    return pathlib.Path(list(spec.submodule_search_locations)[0]).resolve()
 
 
 def load_yaml(path: str | pathlib.Path) -> dict:

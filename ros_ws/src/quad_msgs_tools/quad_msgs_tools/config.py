@@ -6,11 +6,10 @@ from typing import Any
 
 import yaml
 
+from quad_gait.config import config_path
+
 PACKAGE = 'quad_msgs_tools'
 CONFIG_FILE = 'bag_tools.yaml'
-
-# The source tree keeps config/ next to the Python package directory.
-_SOURCE_CONFIG = pathlib.Path(__file__).resolve().parent.parent / 'config'
 
 
 @dataclass(frozen=True)
@@ -37,26 +36,6 @@ class PlayConfig:
     queue_depth: int
 
 
-def config_path(name: str = CONFIG_FILE) -> pathlib.Path:
-    """
-    Return the path of a file in the package's config directory.
-
-    The installed ``share/quad_msgs_tools/config`` (found through the ament index) wins when
-    it holds the file; otherwise the source tree's ``config/`` is used.
-
-    :param name: file name inside config/.
-    :return: the path (it may not exist).
-    """
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        share = pathlib.Path(get_package_share_directory(PACKAGE))
-    except (ImportError, LookupError, OSError, ValueError):
-        share = None
-    if share is not None and (share / 'config' / name).is_file():
-        return share / 'config' / name
-    return _SOURCE_CONFIG / name
-
-
 def _section(data: dict, key: str, cls: type, path: pathlib.Path) -> Any:
     section = data.get(key)
     if not isinstance(section, dict):
@@ -79,12 +58,13 @@ def load_config(path: str | pathlib.Path | None = None) -> tuple[RecordConfig, P
     """
     Read the bag tools' defaults.
 
-    :param path: the YAML file (default: :func:`config_path`).
+    :param path: the YAML file (default: config/bag_tools.yaml of the package, found by
+        :func:`quad_gait.config.config_path`).
     :return: the record and play sections.
     :raises ValueError: the file is missing, not YAML, or a field is missing or mistyped;
         the message names the file.
     """
-    path = pathlib.Path(path) if path is not None else config_path()
+    path = pathlib.Path(path) if path is not None else config_path(CONFIG_FILE, PACKAGE)
     try:
         data = yaml.safe_load(path.read_text(encoding='utf-8'))
     except OSError as exc:

@@ -20,7 +20,8 @@ from typing import Any, Iterable, Mapping
 
 import yaml
 
-from ..config import config_path
+from quad_gait.config import config_path
+
 
 RANGES_FILE = 'parameter_ranges.yaml'
 _INTERVAL = re.compile(r'^\s*([\[(])\s*([^,\s]+)\s*,\s*([^,\s]+)\s*([\])])\s*$')
@@ -92,7 +93,7 @@ def load_ranges(path: str | None = None) -> tuple[ParameterRange, ...]:
 
     :raises ParameterError: unreadable, not valid YAML, an entry without a valid ``range``.
     """
-    p = Path(path) if path else config_path(RANGES_FILE)
+    p = Path(path) if path else config_path(RANGES_FILE, 'quad_bg_sim')
     doc = _read_yaml(p)
     entries = doc.get('parameters') if isinstance(doc, Mapping) else None
     if not isinstance(entries, Mapping):
@@ -167,7 +168,7 @@ def load_table(path: str | Path) -> dict[str, float]:
     """
     p = Path(path)
     if not p.exists() and p.parent == Path('.'):
-        p = config_path(str(path))
+        p = config_path(str(path), 'quad_bg_sim')
     doc = _read_yaml(p)
     if not isinstance(doc, Mapping) or not isinstance(doc.get('parameters'), Mapping):
         raise ParameterError(f"{p}: expected a mapping with a 'parameters' mapping")

@@ -10,10 +10,10 @@ from quad_bg_sim.bondgraph import BondGraph, BondGraphError
 from quad_bg_sim.bondgraph.equations import derive
 from quad_bg_sim.bondgraph.export import equations_latex, equations_text, to_dot, write_dot
 from quad_bg_sim.bondgraph.loader import graph_from_dict, load_graph
-from quad_bg_sim.config import config_path
 from quad_bg_sim.models.legs import add_actuated_link
+from quad_gait.config import config_path
 
-LINK_YAML = config_path('graphs/actuated_link.yaml')
+LINK_YAML = config_path('graphs/actuated_link.yaml', 'quad_bg_sim')
 
 
 def test_yaml_link_equals_the_python_built_link():
