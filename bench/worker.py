@@ -40,8 +40,8 @@ class ConstantCurrents:
         self.ref = np.zeros_like(self.currents)
 
     def command(self, t: float, theta: np.ndarray, omega: np.ndarray):
-        """Return a zero reference and the constant currents."""
-        return self.ref, self.currents
+        """Return a zero reference (angles and rates) and the constant currents."""
+        return self.ref, self.ref, self.currents
 
 
 class StandController:
@@ -53,8 +53,9 @@ class StandController:
         self.zeros = np.zeros(n_joints)
 
     def command(self, t: float, theta: np.ndarray, omega: np.ndarray):
-        """Return the constant reference and the servo currents that hold it."""
-        return self.ref, self.servo.currents(theta, omega, self.ref, self.zeros, self.zeros)
+        """Return the constant reference (angles and rates) and the servo currents that hold it."""
+        return self.ref, self.zeros, self.servo.currents(theta, omega, self.ref, self.zeros,
+                                                         self.zeros)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -84,11 +85,12 @@ class Session:
     """One prepared run: the model, its controller and plant, ready for :meth:`loop`."""
 
     def __init__(self, args: argparse.Namespace) -> None:
+        from quad_gait.controller import GaitController, servo_builder
+        from quad_gait.gaits import resolve_gait
         from quad_gait.servo import load_servo
         from quad_bg_sim.models import build_model
         from quad_bg_sim.plant import Plant
         from quad_bg_sim.record import RunRecord
-        from quad_bg_sim.runner import make_controller, resolve_gait
         self.t_import = time.perf_counter()
         from quad_bg_sim.cli.common import parse_assignments
         self.args = args
@@ -103,8 +105,8 @@ class Session:
                                          len(model.joints), args.angle)
             self.gait_name = STAND
         else:
-            gait = resolve_gait(model, args.gait)
-            controller = make_controller(model, gait)
+            gait, _ = resolve_gait(args.gait or None, model.name, model.legs)
+            controller = GaitController(gait, servo_builder(model.name), joints=model.joints)
             self.gait_name = gait.name
         options = {k: v for k, v in (('rtol', args.rtol), ('atol', args.atol)) if v is not None}
         zeros = np.zeros(len(model.joints))
@@ -142,7 +144,7 @@ class Session:
                 t = round(k * period, 9)
                 c0 = clock()
                 theta, omega = plant.joint_positions(), plant.joint_velocities()
-                ref, currents = controller.command(t, theta, omega)
+                ref, _, currents = controller.command(t, theta, omega)
                 r0 = clock()
                 if no_record:
                     record.t[k] = t

@@ -19,7 +19,8 @@ from quad_bg_sim import conversions as cv  # noqa: E402,I100
 from quad_bg_sim.models import build_model  # noqa: E402
 from quad_bg_sim.plant import Plant, SimulationError  # noqa: E402
 from quad_bg_sim.record import RunRecord  # noqa: E402
-from quad_bg_sim.runner import make_controller, resolve_gait  # noqa: E402
+from quad_gait.controller import GaitController, servo_builder  # noqa: E402
+from quad_gait.gaits import resolve_gait  # noqa: E402
 
 LEG = ('leg_link1', 'leg_link2')
 
@@ -245,12 +246,12 @@ def test_throttle_counts_what_it_held_back_since_the_last_warning():
 @pytest.fixture(scope='module', params=['leg', 'quad'])
 def stepped(request):
     model = build_model(request.param)
-    gait = resolve_gait(model, None)
-    controller = make_controller(model, gait)
+    gait, _ = resolve_gait(None, model.name, model.legs)
+    controller = GaitController(gait, servo_builder(model.name), joints=model.joints)
     plant = Plant(model, initial_angles=gait.reference(0.0, model.joints)[0])
     for _ in range(150):
-        _, currents = controller.command(plant.t, plant.joint_positions(),
-                                         plant.joint_velocities())
+        _, _, currents = controller.command(plant.t, plant.joint_positions(),
+                                            plant.joint_velocities())
         plant.set_currents(currents)
         plant.step(2)
     return model, plant, controller
@@ -258,8 +259,8 @@ def stepped(request):
 
 def test_stored_sample_is_the_runner_sample(stepped):
     model, plant, controller = stepped
-    ref, currents = controller.command(plant.t, plant.joint_positions(),
-                                       plant.joint_velocities())
+    ref, _, currents = controller.command(plant.t, plant.joint_positions(),
+                                          plant.joint_velocities())
     ours = RunRecord.empty(model, 'g', 1, plant.power_names)
     theirs = RunRecord.empty(model, 'g', 1, plant.power_names)
     cv.store_sample(ours, 0, cv.Observer(plant).observe(plant), ref, currents)

@@ -1,4 +1,4 @@
-"""The gait node's job without DDS: the commander (timing, servo) and the gait/model checks."""
+"""The gait node's job without DDS: the controller (timing, servo) and the gait/model checks."""
 
 import pathlib
 import sys
@@ -9,8 +9,8 @@ import pytest
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 import nodes_support  # noqa: E402,F401,I100  (puts the packages on sys.path)
 
-from quad_gait.gaits import load_gaits  # noqa: E402,I100
-from quad_gait.nodes.gait_node import Commander, resolve, servo_builder  # noqa: E402
+from quad_gait.controller import GaitController, servo_builder  # noqa: E402,I100
+from quad_gait.gaits import load_gaits, resolve_gait  # noqa: E402
 from quad_gait.servo import load_servo  # noqa: E402
 
 QUAD = ('front_left_link1', 'front_left_link2', 'front_right_link1', 'front_right_link2',
@@ -18,10 +18,10 @@ QUAD = ('front_left_link1', 'front_left_link2', 'front_right_link1', 'front_righ
 
 
 def commander(step_period=1.0, start_delay=0.0, **gains):
-    gait, model = resolve('trot', 'quad')
+    gait, model = resolve_gait('trot', 'quad')
     build = servo_builder(model, None, gains.get('wn', 0.0), gains.get('zeta', 0.0),
                           gains.get('limit', 0.0))
-    c = Commander(gait, build, step_period, start_delay)
+    c = GaitController(gait, build, step_period, start_delay)
     c.prepare(QUAD)
     return c
 
@@ -79,12 +79,12 @@ def test_unknown_joints_are_refused():
 ])
 def test_resolve_rejects_a_gait_the_model_cannot_run(gait, model, words):
     with pytest.raises(ValueError) as info:
-        resolve(gait, model)
+        resolve_gait(gait, model)
     assert words in str(info.value)
 
 
 def test_resolve_defaults_to_the_gaits_first_model():
-    assert resolve('swing', '')[1] == 'leg'
-    assert resolve('trot', '')[1] == 'quad'
-    gait, _ = resolve('trot', 'quad', mirrored=True)
+    assert resolve_gait('swing', '')[1] == 'leg'
+    assert resolve_gait('trot', '')[1] == 'quad'
+    gait, _ = resolve_gait('trot', 'quad', mirrored=True)
     assert gait.name == 'trot_mirrored'

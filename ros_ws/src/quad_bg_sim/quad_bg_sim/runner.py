@@ -17,13 +17,13 @@ from typing import Any, Callable, Mapping
 import numpy as np
 import yaml
 
-from quad_gait.gaits import Gait, load_gaits
-from quad_gait.servo import JointServo, load_servo
+from quad_gait.config import config_path
+from quad_gait.controller import GaitController, servo_builder
+from quad_gait.gaits import resolve_gait
 
 from .bondgraph.integrate import DEFAULT_METHOD
-from .config import config_path
 from .metrics import MetricsAccumulator
-from .models import build_model, Model
+from .models import build_model
 from .plant import Plant
 from .record import RunRecord
 
@@ -32,10 +32,6 @@ STEP_LIMITS_FILE = 'step_limits.yaml'
 CHUNK_SAMPLES = 5000
 # The run record may take at most this fraction of the memory available at start-up.
 MEMORY_FRACTION = 0.5
-
-# quad3d: the thesis ran its 3D model with the pace only (MODEL.md §9).
-DEFAULT_GAIT = {'leg': 'swing', 'biped_single': 'walk', 'biped': 'walk', 'quad': 'trot',
-                'quad3d': 'pace', 'quad3d_held': 'pace'}
 
 
 @dataclass
@@ -115,7 +111,7 @@ def step_limits(model_id: str, path: str | None = None) -> StepLimits:
 
     :raises ValueError: the file is unreadable or has no valid entry for the model.
     """
-    p = path or str(config_path(STEP_LIMITS_FILE))
+    p = path or str(config_path(STEP_LIMITS_FILE, 'quad_bg_sim'))
     try:
         with open(p) as stream:
             doc = yaml.safe_load(stream)
@@ -227,41 +223,6 @@ def check_record_fits(kept_samples: int, bytes_per_sample: int, what: str,
                          'in the record')
 
 
-def resolve_gait(model: Model, name: str | None, gait_file: str | None = None,
-                 mirrored: bool = False) -> Gait:
-    """Return the gait ``name`` (or the model's default), checked against the model's legs."""
-    gaits = load_gaits(gait_file)
-    name = name or DEFAULT_GAIT.get(model.name)
-    if name not in gaits:
-        raise ValueError(f"unknown gait '{name}' (valid: {', '.join(sorted(gaits))})")
-    gait = gaits[name]
-    missing = [leg for leg in model.legs if leg not in gait.legs]
-    if missing:
-        usable = sorted(g for g, v in gaits.items() if all(leg in v.legs for leg in model.legs))
-        raise ValueError(f"gait '{name}' does not define leg '{missing[0]}' of model"
-                         f" '{model.name}' (gaits for it: {', '.join(usable)})")
-    return gait.mirrored() if mirrored else gait
-
-
-@dataclass
-class Controller:
-    """The gait node's job, without the node: schedule reference then servo currents."""
-
-    gait: Gait
-    servo: JointServo
-    joints: tuple[str, ...]
-
-    def command(self, t: float, theta: np.ndarray, omega: np.ndarray) -> tuple[np.ndarray, ...]:
-        """Return the reference angles at ``t`` and the currents that track the reference."""
-        ref = self.gait.reference(t, self.joints)
-        return ref[0], self.servo.currents(theta, omega, *ref)
-
-
-def make_controller(model: Model, gait: Gait, servo_file: str | None = None) -> Controller:
-    """Build the servo and gait controller for ``model``'s joints."""
-    return Controller(gait, load_servo(model.name, model.joints, servo_file), model.joints)
-
-
 def run(config: RunConfig, progress: Callable[[float], None] | None = None) -> RunRecord:
     """
     Simulate ``config`` and return the sampled record (one sample per control period).
@@ -291,8 +252,10 @@ def run_streamed(config: RunConfig, progress: Callable[[float], None] | None = N
     """
     check_steps(config.model, config.physics_step, config.control_period, *step_names)
     model = build_model(config.model, config.tables, config.overrides)
-    gait = resolve_gait(model, config.gait, config.gait_file, config.mirrored)
-    controller = make_controller(model, gait, config.servo_file)
+    gait, _ = resolve_gait(config.gait or None, model.name, model.legs, config.gait_file,
+                           config.mirrored)
+    controller = GaitController(gait, servo_builder(model.name, config.servo_file),
+                                joints=model.joints)
     n_sub = int(round(config.control_period / config.physics_step))
     n_control = int(round(config.duration / config.control_period))
     n_total = n_control + 1
@@ -337,7 +300,7 @@ def run_streamed(config: RunConfig, progress: Callable[[float], None] | None = N
         # schedules have a kink there).
         t = round(k * config.control_period, 9)
         theta, omega = plant.joint_positions(), plant.joint_velocities()
-        ref, currents = controller.command(t, theta, omega)
+        ref, _, currents = controller.command(t, theta, omega)
         chunk.sample(filled, plant, ref, currents, t)
         filled += 1
         if filled == len(chunk.t):

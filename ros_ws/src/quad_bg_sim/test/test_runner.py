@@ -7,9 +7,10 @@ import pytest
 
 from quad_bg_sim import runner
 from quad_bg_sim.metrics import compute_metrics
-from quad_bg_sim.models import MODELS
+from quad_bg_sim.models import build_model, MODELS
 from quad_bg_sim.runner import (accuracy_warning, check_record_fits, check_steps, run,
                                 run_streamed, RunConfig, step_limits)
+from quad_gait.gaits import load_models
 
 
 def test_every_model_has_step_limits_and_its_defaults_are_inside_them():
@@ -99,3 +100,12 @@ def _assert_close(a, b, path=''):
             assert b[key] == pytest.approx(value, rel=1e-9, abs=1e-12), path + key
         else:
             assert b[key] == value, path + key
+
+
+def test_the_models_built_are_the_model_table_of_quad_gait():
+    # One model table (quad_gait config/gaits.yaml): a model added here only, or there only,
+    # fails; the legs of every model as built are the table's, in its order.
+    table = load_models()
+    assert list(MODELS) == list(table)
+    for model_id, entry in table.items():
+        assert build_model(model_id).legs == entry.legs, model_id

@@ -13,16 +13,20 @@
 # Schedules named by the patterns below (file in this config directory).
 knot_table: knots_table_3_1.yaml
 
-# Legs of every model id (MODEL.md sections 1-2; thesis numbering: Leg 1 front_left,
-# Leg 2 front_right, Leg 3 rear_left, Leg 4 rear_right). A gait must define every leg of each
-# model it lists, and no other.
+# The model table: every model id of the project (quad_bg_sim builds each; its servo data is in
+# servo.yaml; the tests check all three list the same ids), with its legs (MODEL.md sections 1-2;
+# thesis numbering: Leg 1 front_left, Leg 2 front_right, Leg 3 rear_left, Leg 4 rear_right) and
+# the gait it runs when none is named. A gait must define every leg of each model it lists, and no
+# other. (A row may also be just the list of legs: then the default is the first gait listing the
+# model.)
 models:
-  leg: [leg]
-  biped_single: [front, rear]
-  biped: [front, rear]
-  quad: [front_left, front_right, rear_left, rear_right]
-  quad3d: [front_left, front_right, rear_left, rear_right]
-  quad3d_held: [front_left, front_right, rear_left, rear_right]
+  leg: {legs: [leg], default_gait: swing}
+  biped_single: {legs: [front, rear], default_gait: walk}
+  biped: {legs: [front, rear], default_gait: walk}
+  quad: {legs: [front_left, front_right, rear_left, rear_right], default_gait: trot}
+  # The thesis ran its 3D model with the pace only (MODEL.md section 9).
+  quad3d: {legs: [front_left, front_right, rear_left, rear_right], default_gait: pace}
+  quad3d_held: {legs: [front_left, front_right, rear_left, rear_right], default_gait: pace}
 
 patterns:
   first_step: {link1: SF1, link2: SF2}    # thesis Eq. 3.9 / 3.10

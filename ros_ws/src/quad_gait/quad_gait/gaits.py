@@ -3,12 +3,14 @@ Gaits: which step pattern every leg follows in every slot of the gait cycle.
 
 A gait cycle has N slots of one step period T each. In each slot a leg follows a pattern: a
 pair of schedules for its two links (``first_step``, ``second_step``) or ``hold``, which keeps
-the angles the leg's most recent non-hold slot ended at. Gaits are data (config/gaits.yaml).
+the angles the leg's most recent non-hold slot ended at. Gaits are data (config/gaits.yaml),
+and so is the table of the model ids they run on: each model's legs and default gait.
 
 Joint naming used by the whole project: ``<leg>_link1`` and ``<leg>_link2`` for a two-link leg;
 ``<leg>_link`` for a single-link leg, driven by the pattern's link2 schedule (MODEL.md 6).
 """
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 import math
 import pathlib
@@ -20,6 +22,8 @@ from quad_gait.schedule import load_knot_table, N_KNOTS, Schedule
 
 GAITS_FILE = 'gaits.yaml'
 HOLD = 'hold'
+# A gait's mirror image (left and right legs exchanged) is named <gait>_mirrored.
+MIRRORED_SUFFIX = '_mirrored'
 
 # Thesis numbering of the quadruped's legs (section 4.2.1), for start-up logs.
 LEG_NUMBERS = {'front_left': 1, 'front_right': 2, 'rear_left': 3, 'rear_right': 4}
@@ -74,6 +78,18 @@ def split_joint(joint: str) -> tuple[str, str]:
         if joint.endswith(suffix) and len(joint) > len(suffix):
             return joint[:-len(suffix)], link
     raise ValueError(f'joint {joint!r}: expected <leg>_link1, <leg>_link2 or <leg>_link')
+
+
+def mirror_name(name: str) -> str:
+    """
+    Return the name of the mirror image of the gait ``name``.
+
+    :param name: a gait name, e.g. ``'pace'`` or ``'pace_mirrored'``.
+    :return: ``<name>_mirrored``, or the name without the suffix if it has it.
+    """
+    if name.endswith(MIRRORED_SUFFIX):
+        return name[:-len(MIRRORED_SUFFIX)]
+    return name + MIRRORED_SUFFIX
 
 
 def mirror_leg(leg: str) -> str:
@@ -256,8 +272,7 @@ class Gait:
 
         :return: a new gait named ``<name>_mirrored``.
         """
-        name = self.name[:-len('_mirrored')] if self.name.endswith('_mirrored') else (
-            self.name + '_mirrored')
+        name = mirror_name(self.name)
         swapped = {mirror_leg(leg): p for leg, p in self.slots.items()}
         if set(swapped) == set(self.slots):
             # Keep the leg order, so describe() lists the legs as before.
@@ -270,20 +285,95 @@ def _gait_error(gait: str, key: str, message: str) -> ValueError:
     return ValueError(f'gait {gait!r}: key {key!r}: {message}')
 
 
+@dataclass(frozen=True)
+class ModelEntry:
+    """
+    A model id of the gaits file's model table.
+
+    :param name: the model id, e.g. ``'quad'``.
+    :param legs: its leg names, in the model's order.
+    :param default_gait: the gait it runs when none is named (None: the first gait listing
+        the model).
+    """
+
+    name: str
+    legs: tuple[str, ...]
+    default_gait: str | None = None
+
+
 def load_gaits(path: str | pathlib.Path | None = None,
                schedules: dict[str, Schedule] | None = None) -> dict[str, Gait]:
     """
     Load the gait definitions.
 
     Layout (see config/gaits.yaml): ``knot_table`` (file next to this one), ``models``
-    (model id -> leg names), ``patterns`` (name -> ``{link1: id, link2: id}`` or ``hold``),
-    ``gaits`` (name -> ``{models, note, legs: {leg: [pattern, ...]}}``).
+    (model id -> ``{legs: [leg, ...], default_gait: name}``, or just the list of legs),
+    ``patterns`` (name -> ``{link1: id, link2: id}`` or ``hold``), ``gaits`` (name ->
+    ``{models, note, legs: {leg: [pattern, ...]}}``).
 
     :param path: the YAML file; default the package's config/gaits.yaml.
     :param schedules: schedules by id; default those of the file's ``knot_table``.
     :return: gaits by name, in file order.
     :raises ValueError: a bad file; the message names the file, the gait and the bad key.
     """
+    return _load(path, schedules)[0]
+
+
+def load_models(path: str | pathlib.Path | None = None) -> dict[str, ModelEntry]:
+    """
+    Load the model table: every model id the gaits run on, its legs and default gait.
+
+    The table is the ``models`` mapping of the gaits file; the whole file is checked.
+
+    :param path: the YAML file; default the package's config/gaits.yaml.
+    :return: model id -> entry, in file order.
+    :raises ValueError: a bad file; the message names the file and the bad key.
+    """
+    return _load(path)[1]
+
+
+def resolve_gait(name: str | None, model: str | None = None,
+                 legs: Sequence[str] | None = None, gait_file: str | pathlib.Path | None = None,
+                 mirrored: bool = False) -> tuple[Gait, str]:
+    """
+    Return the gait a run or a node uses and the model id it runs on, checked.
+
+    :param name: the gait name; None takes the model's default gait.
+    :param model: the model id; None or '' takes the gait's first model.
+    :param legs: the legs of the model as built (the simulator's); if given, the gait must
+        define each of them.
+    :param gait_file: the gaits YAML file; default the package's.
+    :param mirrored: return the gait's mirror image (see :func:`mirror_name`).
+    :return: (gait, model id).
+    :raises ValueError: an unknown gait, a gait that lacks a leg of the model, or a gait that
+        does not list the model (one line each).
+    """
+    gaits, models = _load(gait_file)
+    if name is None and model:
+        entry = models.get(model)
+        name = entry.default_gait if entry is not None else None
+        if name is None:
+            name = next((g for g, v in gaits.items() if model in v.models), None)
+    if name not in gaits:
+        raise ValueError(f"unknown gait '{name}' (valid: {', '.join(sorted(gaits))})")
+    gait = gaits[name]
+    model = model or gait.models[0]
+    if legs is not None:
+        missing = [leg for leg in legs if leg not in gait.legs]
+        if missing:
+            usable = sorted(g for g, v in gaits.items() if all(leg in v.legs for leg in legs))
+            raise ValueError(f"gait '{name}' does not define leg '{missing[0]}' of model"
+                             f" '{model}' (gaits for it: {', '.join(usable)})")
+    if model not in gait.models:
+        usable = [g for g, v in gaits.items() if model in v.models]
+        raise ValueError(f"gait '{name}' does not apply to model '{model}' (gaits for it: "
+                         f"{', '.join(usable) or 'none'}; the gait's models: "
+                         f"{', '.join(gait.models)})")
+    return (gait.mirrored() if mirrored else gait), model
+
+
+def _load(path: str | pathlib.Path | None = None, schedules: dict[str, Schedule] | None = None
+          ) -> tuple[dict[str, Gait], dict[str, ModelEntry]]:
     path = pathlib.Path(path) if path is not None else config_path(GAITS_FILE)
     data = check_keys(load_yaml(path), path, '', ('models', 'patterns', 'gaits'),
                       ('knot_table',))
@@ -292,7 +382,8 @@ def load_gaits(path: str | pathlib.Path | None = None,
         if not isinstance(knots, str) or not knots:
             raise data_error(path, 'knot_table', 'expected the knot table file name')
         schedules = load_knot_table(path.parent / knots)
-    model_legs = _model_legs(data['models'], path)
+    table = _model_table(data['models'], path)
+    model_legs = {model: entry.legs for model, entry in table.items()}
     patterns = _patterns(data['patterns'], schedules, path)
     entries = data['gaits']
     if not isinstance(entries, dict) or not entries:
@@ -339,21 +430,38 @@ def load_gaits(path: str | pathlib.Path | None = None,
             gaits[name] = Gait(name=str(name), slots=slots, models=tuple(models), note=note)
         except ValueError as exc:
             raise ValueError(f'{path}: {exc}') from None
-    return gaits
+    for model, entry in table.items():
+        default = entry.default_gait
+        if default is not None and (default not in gaits or model not in gaits[default].models):
+            raise data_error(path, f'models.{model}.default_gait', f'{default!r} is not a gait '
+                             f'for model {model!r} (gaits for it: '
+                             f'{", ".join(g for g, v in gaits.items() if model in v.models)})')
+    return gaits, table
 
 
-def _model_legs(entry: object, path: pathlib.Path) -> dict[str, tuple[str, ...]]:
+def _model_table(entry: object, path: pathlib.Path) -> dict[str, ModelEntry]:
     if not isinstance(entry, dict) or not entry:
-        raise data_error(path, 'models', 'expected a mapping model id -> list of legs')
-    model_legs = {}
-    for model, legs in entry.items():
+        raise data_error(path, 'models', 'expected a mapping model id -> legs and default gait')
+    table = {}
+    for model, row in entry.items():
+        key = f'models.{model}'
+        default = None
+        # A row is {legs: [...], default_gait: name}, or (no default) just the list of legs.
+        if isinstance(row, dict):
+            row = check_keys(row, path, key, ('legs',), ('default_gait',))
+            default = row.get('default_gait')
+            if default is not None and (not isinstance(default, str) or not default):
+                raise data_error(path, f'{key}.default_gait', f'expected a gait name, '
+                                 f'got {default!r}')
+            legs, key = row['legs'], f'{key}.legs'
+        else:
+            legs = row
         if (not isinstance(legs, list) or not legs
                 or not all(isinstance(leg, str) and leg for leg in legs)
                 or len(set(legs)) != len(legs)):
-            raise data_error(path, f'models.{model}', f'expected a list of distinct leg names, '
-                             f'got {legs!r}')
-        model_legs[model] = tuple(legs)
-    return model_legs
+            raise data_error(path, key, f'expected a list of distinct leg names, got {legs!r}')
+        table[model] = ModelEntry(name=str(model), legs=tuple(legs), default_gait=default)
+    return table
 
 
 def _patterns(entry: object, schedules: dict[str, Schedule],

@@ -8,7 +8,8 @@ import pytest
 import yaml
 
 from quad_gait.config import config_path
-from quad_gait.gaits import Gait, load_gaits, mirror_leg, Pattern, split_joint
+from quad_gait.gaits import (Gait, load_gaits, load_models, mirror_leg, mirror_name,
+                             Pattern, resolve_gait, split_joint)
 from quad_gait.schedule import load_knot_table, Schedule
 
 QUAD_LEGS = ('front_left', 'front_right', 'rear_left', 'rear_right')
@@ -336,3 +337,86 @@ def test_schedules_can_be_given(tmp_path, schedules):
     custom = dict(schedules, SF1=ramp)
     g = load_gaits(config_path('gaits.yaml'), schedules=custom)['swing']
     assert g.reference(0.5, ['leg_link1'])[0][0] == pytest.approx(0.5)
+
+
+# -- the model table and gait resolution ------------------------------------------------------
+# The default gaits the runner and the simulator node used before they were data.
+DEFAULTS = {'leg': 'swing', 'biped_single': 'walk', 'biped': 'walk', 'quad': 'trot',
+            'quad3d': 'pace', 'quad3d_held': 'pace'}
+
+
+def test_model_table_lists_every_model_with_its_legs_and_default():
+    table = load_models()
+    assert list(table) == list(DEFAULTS)
+    assert {m: e.default_gait for m, e in table.items()} == DEFAULTS
+    assert table['quad'].legs == QUAD_LEGS and table['biped'].legs == ('front', 'rear')
+    assert table['leg'].legs == ('leg',) and table['quad3d_held'].name == 'quad3d_held'
+
+
+@pytest.mark.parametrize('model', list(DEFAULTS))
+def test_no_gait_name_takes_the_models_default(model):
+    legs = load_models()[model].legs
+    gait, resolved = resolve_gait(None, model, legs)
+    assert gait.name == DEFAULTS[model] and resolved == model
+    assert resolve_gait(None, model)[0].name == DEFAULTS[model]
+
+
+@pytest.mark.parametrize('args, words', [
+    (('gallop', 'quad'), "unknown gait 'gallop' (valid: amble, bound, pace, swing, trot, walk)"),
+    ((None, None), "unknown gait 'None'"),
+    # With the model's legs (the simulator's callers): the first leg the gait lacks.
+    (('walk', 'quad', QUAD_LEGS), "gait 'walk' does not define leg 'front_left' of model 'quad'"
+                                  ' (gaits for it: amble, bound, pace, trot)'),
+    (('trot', 'leg', ('leg',)), "gait 'trot' does not define leg 'leg' of model 'leg' "
+                                '(gaits for it: swing)'),
+    # With a model id only (the gait node): the gait must list the model.
+    (('trot', 'leg'), "gait 'trot' does not apply to model 'leg' (gaits for it: swing; the "
+                      "gait's models: quad, quad3d, quad3d_held)"),
+    (('trot', 'hexapod'), "gait 'trot' does not apply to model 'hexapod' (gaits for it: none;"),
+    # Legs that fit but a model the gait does not list: the union of both checks refuses it.
+    (('walk', 'quad', ('front', 'rear')), "gait 'walk' does not apply to model 'quad'"),
+])
+def test_resolve_gait_refuses_with_one_line(args, words):
+    with pytest.raises(ValueError) as info:
+        resolve_gait(*args)
+    assert words in str(info.value) and '\n' not in str(info.value)
+
+
+def test_resolve_gait_model_defaults_to_the_gaits_first_and_mirrors():
+    assert resolve_gait('walk', '')[1] == 'biped_single'
+    gait, model = resolve_gait('pace', 'quad3d', mirrored=True)
+    assert gait.name == 'pace_mirrored' and model == 'quad3d'
+    assert gait.slots == load_gaits()['pace'].mirrored().slots
+
+
+def test_mirror_name_adds_or_removes_the_suffix():
+    assert mirror_name('pace') == 'pace_mirrored'
+    assert mirror_name('pace_mirrored') == 'pace'
+    assert mirror_name(mirror_name('trot')) == 'trot'
+
+
+def test_a_row_with_legs_only_defaults_to_the_first_gait_listing_the_model(tmp_path):
+    data = _gaits_data()
+    data['models']['quad'] = list(QUAD_LEGS)
+    data['gaits'] = {'amble': data['gaits']['amble'], **data['gaits']}
+    path = _write(tmp_path, data)
+    assert load_models(path)['quad'].default_gait is None
+    assert resolve_gait(None, 'quad', QUAD_LEGS, path)[0].name == 'amble'
+    assert resolve_gait(None, 'quad3d', QUAD_LEGS, path)[0].name == 'pace'
+
+
+@pytest.mark.parametrize('mutate, key', [
+    (lambda d: d['models']['quad'].update(default_gait='walk'), 'models.quad.default_gait'),
+    (lambda d: d['models']['quad'].update(default_gait='gallop'), 'models.quad.default_gait'),
+    (lambda d: d['models']['quad'].update(default_gait=3), 'models.quad.default_gait'),
+    (lambda d: d['models']['quad'].update(legs=[]), 'models.quad.legs'),
+    (lambda d: d['models']['quad'].pop('legs'), 'models.quad.legs'),
+    (lambda d: d['models']['quad'].update(gait='trot'), 'models.quad.gait'),
+])
+def test_bad_model_table_names_file_and_key(tmp_path, mutate, key):
+    data = copy.deepcopy(_gaits_data())
+    mutate(data)
+    path = _write(tmp_path, data)
+    with pytest.raises(ValueError) as info:
+        load_models(path)
+    assert str(path) in str(info.value) and f"{key}'" in str(info.value), str(info.value)

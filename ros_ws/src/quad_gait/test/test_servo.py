@@ -18,7 +18,7 @@ from scipy.linalg import expm
 import yaml
 
 from quad_gait.config import config_path
-from quad_gait.gaits import load_gaits
+from quad_gait.gaits import load_gaits, load_models, split_joint
 from quad_gait.servo import Actuator, JointServo, load_servo, ServoGains
 
 CONTROL_PERIOD = 0.002   # s, the gait nodes' servo rate (500 Hz)
@@ -398,3 +398,14 @@ def test_stability_check_can_fail():
     assert closed_loop_radius(fast, delay=True) > 1.0
     _, errors, _ = run(fast, load_gaits()['swing'], LEG_JOINTS, 0.5, delay=True)
     assert np.abs(errors[-100:]).max() > 1.0 or not np.all(np.isfinite(errors))
+
+
+def test_servo_data_covers_exactly_the_model_table():
+    # A model added to the table (quad_gait config/gaits.yaml) needs its servo data, and the
+    # other way round; every joint belongs to a leg of the model and every leg has a joint.
+    table = load_models()
+    models = _servo_data()['models']
+    assert list(models) == list(table)
+    for model, entry in table.items():
+        legs = [split_joint(joint)[0] for joint in models[model]['mu']]
+        assert set(legs) == set(entry.legs), model

@@ -19,7 +19,8 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 from quad_bg_sim.metrics import compute_metrics
 from quad_bg_sim.models import build_model
 from quad_bg_sim.record import RunRecord
-from quad_bg_sim.runner import resolve_gait, run, RunConfig
+from quad_bg_sim.runner import run, RunConfig
+from quad_gait.gaits import resolve_gait
 
 # Settings every record's meta carries when the offline runner made it (a bag may lack some).
 SETTINGS = ('duration_s', 'physics_step_s', 'control_period_s', 'method', 'mirrored')
@@ -104,7 +105,7 @@ def offline_configs(gaits: Sequence[str], model: str = 'quad', duration: float =
     built = build_model(model)
     configs = {}
     for name in gaits:
-        resolve_gait(built, name)
+        resolve_gait(name, built.name, built.legs)
         configs[name] = RunConfig(model=model, gait=name, duration=duration,
                                   physics_step=physics_step, control_period=control_period)
     return configs

@@ -33,9 +33,10 @@ import sys
 import time
 from typing import Any, Sequence
 
+from quad_gait.gaits import mirror_name, resolve_gait
+
 from ..cli.common import guarded, parse_assignments
 from ..models import build_model, MODELS
-from ..runner import resolve_gait
 
 # The project's DDS domain (the Makefile's too), used when the environment sets none.
 PROJECT_DOMAIN = '42'
@@ -188,8 +189,8 @@ def _bringup(args: argparse.Namespace) -> int:
         raise ValueError(f'--rtf must be 0 (lockstep) or positive, got {args.rtf!r}')
     overrides = parse_assignments(args.set)
     model = build_model(args.model, overrides=overrides)
-    gait = resolve_gait(model, args.gait, mirrored=args.mirrored)
-    gait_name = gait.name[:-len('_mirrored')] if args.mirrored else gait.name
+    gait, _ = resolve_gait(args.gait or None, model.name, model.legs, mirrored=args.mirrored)
+    gait_name = mirror_name(gait.name) if args.mirrored else gait.name
     out = Path(args.out or f'out/bringup_{model.name}_{gait_name}')
     _check_writable(out, '--out')
     if args.record is not None and not args.record.strip():

@@ -96,20 +96,19 @@ from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
 from visualization_msgs.msg import MarkerArray
 
-from quad_gait.gaits import load_gaits
+from quad_gait.config import config_path
+from quad_gait.gaits import resolve_gait
 from quad_gait.nodes import (declare_parameters, ExecutorThread, fail, init_ros, node_defaults,
                              ParameterSpec, PumpedCallbackGroup, TopicPump)
 
 from .. import conversions as cv
 from ..bondgraph.integrate import METHODS
 from ..cli.common import check_writable, parse_assignments, USER_ERRORS
-from ..config import config_path
 from ..metrics import compute_metrics
 from ..models import build_model, MODELS
 from ..plant import Plant
 from ..record import RunRecord
-from ..runner import (accuracy_warning, check_steps, control_period_problem, DEFAULT_GAIT,
-                      resolve_gait)
+from ..runner import accuracy_warning, check_steps, control_period_problem
 from ..urdf import urdf_from_model
 
 DEFAULTS_FILE = 'sim.yaml'
@@ -301,19 +300,12 @@ def warn_accuracy(node: 'SimNode') -> None:
         node.get_logger().warning(warning)
 
 
-def default_gait(model_id: str) -> str | None:
-    """Return the model's default gait: the runner's, else the first gait listing the model."""
-    if model_id in DEFAULT_GAIT:
-        return DEFAULT_GAIT[model_id]
-    return next((name for name, g in load_gaits().items() if model_id in g.models), None)
-
-
 class SimNode(Node):
     """The simulator node (see the module docstring)."""
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        defaults = node_defaults(config_path(DEFAULTS_FILE), NODE_NAME)
+        defaults = node_defaults(config_path(DEFAULTS_FILE, 'quad_bg_sim'), NODE_NAME)
         values = declare_parameters(self, SPECS, defaults)
         s = self.settings = settings_from(values)
         for name in ('metrics_file', 'record_file'):
@@ -326,7 +318,7 @@ class SimNode(Node):
                                              'parameter publish_rate')):
             if early:
                 self.get_logger().warning(early)
-        gait = resolve_gait(model, s.initial_gait or default_gait(model.name))
+        gait, _ = resolve_gait(s.initial_gait or None, model.name, model.legs)
         if s.initial_angles is not None:
             if len(s.initial_angles) != len(model.joints):
                 raise ValueError(f'parameter initial_angles: {len(s.initial_angles)} angles for '

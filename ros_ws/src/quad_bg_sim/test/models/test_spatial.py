@@ -12,8 +12,8 @@ from quad_bg_sim.contact import LegContact
 from quad_bg_sim.models import build_model
 from quad_bg_sim.models.spatial import add_rigid_body
 from quad_bg_sim.plant import Plant
-from quad_bg_sim.runner import make_controller, resolve_gait
-from quad_gait.gaits import load_gaits
+from quad_gait.controller import GaitController, servo_builder
+from quad_gait.gaits import load_gaits, resolve_gait
 from quad_gait.servo import load_servo
 
 INERTIA = (1.0, 2.0, 3.0)
@@ -238,13 +238,14 @@ def test_lifting_balances_power_and_energy(lifted):
 def _walk(model_id: str, gait: str, seconds: float):
     """Run a gait through the runner's loop; return the plant, start, max |rpy|, residual."""
     model = build_model(model_id)
-    controller = make_controller(model, resolve_gait(model, gait))
+    gait, _ = resolve_gait(gait, model.name, model.legs)
+    controller = GaitController(gait, servo_builder(model.name), joints=model.joints)
     plant = Plant(model, step=1e-3,
                   initial_angles=controller.gait.reference(0.0, model.joints)[0])
     attitude, residual, start = [], 0.0, plant.pose()[:3].copy()
     for k in range(int(round(seconds / 2e-3))):
-        _, currents = controller.command(round(k * 2e-3, 9), plant.joint_positions(),
-                                         plant.joint_velocities())
+        _, _, currents = controller.command(round(k * 2e-3, 9), plant.joint_positions(),
+                                            plant.joint_velocities())
         plant.set_currents(currents)
         plant.step(2)
         qw, qx, qy, qz = plant.pose()[3:]

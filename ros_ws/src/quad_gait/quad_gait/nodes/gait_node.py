@@ -24,7 +24,6 @@ import gc
 import json
 import math
 import sys
-from typing import Sequence
 
 import numpy as np
 import rclpy
@@ -35,10 +34,11 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 
 from quad_gait.config import config_path
-from quad_gait.gaits import Gait, load_gaits
+from quad_gait.controller import GaitController, servo_builder
+from quad_gait.gaits import resolve_gait
 from quad_gait.nodes import (declare_parameters, ExecutorThread, fail, init_ros, node_defaults,
                              ParameterSpec, PumpedCallbackGroup, TopicPump)
-from quad_gait.servo import JointServo, load_servo, ServoGains
+from quad_gait.servo import load_servo
 
 DEFAULTS_FILE = 'gait_node.yaml'
 NODE_NAME = 'gait'
@@ -63,87 +63,6 @@ SPECS = (
 )
 
 
-class Commander:
-    """
-    The node's job without the node: schedule reference at a time, then servo currents.
-
-    :param gait: the gait.
-    :param servo_for: builds the servo for a tuple of joint names (called once per order).
-    :param step_period: duration of one step, s (the schedules are stretched to it).
-    :param start_delay: the gait's t = 0 is at this simulation time, s.
-    """
-
-    def __init__(self, gait: Gait, servo_for, step_period: float, start_delay: float) -> None:
-        self.gait = gait
-        self._servo_for = servo_for
-        # Time scale: the schedule's own time runs at T0/T of the clock.
-        self.scale = gait.period / step_period
-        self.start_delay = float(start_delay)
-        self.joints: tuple[str, ...] = ()
-        self.servo: JointServo | None = None
-
-    def prepare(self, joints: Sequence[str]) -> None:
-        """
-        Build the servo for ``joints`` (the order of the joint_states names).
-
-        :raises ValueError: a joint unknown to the servo model or to the gait.
-        """
-        joints = tuple(joints)
-        servo = self._servo_for(joints)
-        self.gait.reference(0.0, joints)
-        self.joints, self.servo = joints, servo
-
-    def reference(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Return the reference angle, rate and acceleration at simulation time ``t`` [s]."""
-        k = self.scale
-        theta, rate, accel = self.gait.reference((t - self.start_delay) * k, self.joints)
-        return theta, rate * k, accel * (k * k)
-
-    def command(self, t: float, theta: np.ndarray,
-                omega: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """
-        Return the reference at ``t`` and the currents that track it.
-
-        :return: (reference angles, reference rates, currents), each shape (n,).
-        """
-        ref = self.reference(t)
-        return ref[0], ref[1], self.servo.currents(theta, omega, *ref)
-
-
-def resolve(gait_name: str, model: str, gait_file: str | None = None,
-            mirrored: bool = False) -> tuple[Gait, str]:
-    """
-    Return the gait and the model id it runs on.
-
-    :raises ValueError: unknown gait, or a gait that does not apply to the model.
-    """
-    gaits = load_gaits(gait_file)
-    if gait_name not in gaits:
-        raise ValueError(f"unknown gait '{gait_name}' (valid: {', '.join(gaits)})")
-    gait = gaits[gait_name]
-    model = model or gait.models[0]
-    if model not in gait.models:
-        usable = [name for name, g in gaits.items() if model in g.models]
-        raise ValueError(f"gait '{gait_name}' does not apply to model '{model}' (gaits for it: "
-                         f"{', '.join(usable) or 'none'}; the gait's models: "
-                         f"{', '.join(gait.models)})")
-    return (gait.mirrored() if mirrored else gait), model
-
-
-def servo_builder(model: str, servo_file: str | None, natural_frequency: float,
-                  damping_ratio: float, current_limit: float):
-    """Return a function joints -> JointServo, gains replaced where the values are > 0."""
-    def build(joints: tuple[str, ...]) -> JointServo:
-        servo = load_servo(model, joints, servo_file)
-        g = servo.gains
-        gains = ServoGains(natural_frequency=natural_frequency or g.natural_frequency,
-                           damping_ratio=damping_ratio or g.damping_ratio,
-                           feedforward=g.feedforward,
-                           current_limit=current_limit or g.current_limit)
-        return JointServo(servo.actuators, gains, servo.springs)
-    return build
-
-
 class GaitNode(Node):
     """
     The gait node (see the module docstring).
@@ -157,13 +76,14 @@ class GaitNode(Node):
         if default_gait is not None:
             defaults['gait'] = default_gait
         p = declare_parameters(self, SPECS, defaults)
-        gait, model = resolve(p['gait'], p['model'], p['gait_file'] or None, p['mirrored'])
+        gait, model = resolve_gait(p['gait'], p['model'], gait_file=p['gait_file'] or None,
+                                   mirrored=p['mirrored'])
         build = servo_builder(model, p['servo_file'] or None, p['natural_frequency'],
                               p['damping_ratio'], p['current_limit'])
         # Check the servo data for this model now: a bad model id fails at start-up.
         load_servo(model, _servo_joints(model, p['servo_file'] or None), p['servo_file'] or None)
         period = p['step_period'] or gait.period
-        self.commander = Commander(gait, build, period, p['start_delay'])
+        self.controller = GaitController(gait, build, period, p['start_delay'])
         self.model = model
         self._last_warning: dict[str, float] = {}
         # Warnings held back by the throttle: since the last one logged, and in total.
@@ -214,7 +134,7 @@ class GaitNode(Node):
                 f'{n} {k}' for k, n in sorted(self.suppressed.items())))
 
     def _on_state(self, msg: JointState) -> None:
-        c = self.commander
+        c = self.controller
         names = tuple(msg.name)
         if names != c.joints:
             if names in self._refused:
