@@ -7,11 +7,12 @@ import pytest
 
 from quad_bg_sim import runner
 from quad_bg_sim.metrics import compute_metrics
-from quad_bg_sim.models import MODELS
+from quad_bg_sim.models import build_model, MODELS
 from quad_bg_sim.record import SAMPLE_FIELDS
 from quad_bg_sim.runner import (accuracy_warning, check_record_fits, check_steps,
                                 control_period_problem, run, run_streamed, RunConfig,
                                 step_limits)
+from quad_gait.gaits import load_models
 
 
 def test_every_model_has_step_limits_and_its_defaults_are_inside_them():
@@ -202,3 +203,12 @@ def test_an_unknown_gait_or_one_without_the_models_legs_is_refused():
     with pytest.raises(ValueError, match=r"^gait 'swing' does not define leg 'front_left' of "
                                          r"model 'quad' \(gaits for it: .*trot"):
         run(RunConfig(model='quad', gait='swing', duration=0.1))
+
+
+def test_the_models_built_are_the_model_table_of_quad_gait():
+    # One model table (quad_gait config/gaits.yaml): a model added here only, or there only,
+    # fails; the legs of every model as built are the table's, in its order.
+    table = load_models()
+    assert list(MODELS) == list(table)
+    for model_id, entry in table.items():
+        assert build_model(model_id).legs == entry.legs, model_id
