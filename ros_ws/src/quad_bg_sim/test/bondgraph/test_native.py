@@ -187,7 +187,7 @@ def test_plant_on_the_kernel_walks_as_the_python_plant():
 
 def test_plant_reports_a_failed_native_step_as_a_simulation_error():
     plant = Plant(build_model('leg'))
-    plant.set_currents([np.inf, 0.0])
+    plant.set_currents([1e308, 0.0])      # finite, but the step overflows
     with pytest.raises(SimulationError, match='leg: integration failed at t = 0.0000 s with a 1 '
                                               'ms ros2 step'):
         plant.step()
