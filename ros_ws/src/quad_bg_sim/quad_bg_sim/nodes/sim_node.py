@@ -7,7 +7,8 @@ publish period (a whole number of physics steps) and publishes the new state, st
 simulation time. The gait node answers each ``joint_states``; with the answer in before the
 next tick (or in lockstep, always) the run is the offline run.
 
-Threads: physics, paced by absolute deadlines on ``time.monotonic()`` (no drift: deadline k is
+Threads: physics, paced (quad_bg_sim/pacing.py, the ``Pacer``: the node asks it when to tick
+and publishes) by absolute deadlines on ``time.monotonic()`` (no drift: deadline k is
 anchor + k period / real_time_factor; more than 50 ms behind, the deadlines are re-anchored
 with a warning rather than caught up in a burst); a TopicPump that waits on the two high-rate
 subscriptions and takes every message as it arrives; an executor spinning continuously for the
@@ -106,6 +107,7 @@ from ..cli.common import check_writable, parse_assignments, USER_ERRORS
 from ..config import config_path
 from ..metrics import compute_metrics
 from ..models import build_model, MODELS
+from ..pacing import FAILURE_WINDOW_NS, LOCKSTEP_WALL_TIMEOUT, Pacer
 from ..plant import Plant
 from ..record import RunRecord
 from ..runner import (accuracy_warning, check_steps, control_period_problem, DEFAULT_GAIT,
@@ -114,23 +116,11 @@ from ..urdf import urdf_from_model
 
 DEFAULTS_FILE = 'sim.yaml'
 NODE_NAME = 'sim'
-# Wall seconds between two re-publications of the initial state while waiting for commands.
-WAITING_REPUBLISH = 0.1
-# Falling further behind than this (wall s, or 10 periods if longer) re-anchors the deadlines
-# instead of bursting to catch up (a burst would flood the gait node with states).
-MAX_LAG = 0.05
 # s. Python hands the GIL to a waiting thread after this long (default 5 ms): the pump thread
 # must not wait for the physics thread's tick to finish before it takes a command.
 SWITCH_INTERVAL = 1e-3
 # Throttle period of repeated warnings, s.
 WARN_PERIOD = 5.0
-# In lockstep the simulator waits this long (wall s) for an answer before the watchdog trips:
-# a loaded machine can stall a gait node for longer than the 0.2 s of the real-time watchdog.
-LOCKSTEP_WALL_TIMEOUT = 2.0
-# After this many integrator failures, each within FAILURE_WINDOW_NS of the reset that
-# followed the previous one, the node stops retrying (ends the run, or pauses).
-MAX_FAILURES_IN_A_ROW = 3
-FAILURE_WINDOW_NS = 1_000_000_000
 # Wall seconds of state history each publisher keeps for its reliable readers (see __init__).
 STATE_HISTORY_S = 5.0
 # At the end, wall seconds the node waits for its reliable readers to acknowledge every sample.
@@ -423,8 +413,8 @@ class SimNode(Node):
         self.command_to_state = cv.Percentiles()
         self.tick_time = cv.Percentiles()
         self._last_arrival = -math.inf
-        self._failures_in_a_row = 0
-        self._tick_estimate = 1e-3 / self.settings.publish_rate
+        self.pacer = Pacer(s.period_ns, s.publish_rate, s.real_time_factor, s.command_grace,
+                           self.gate)
         self._new_record()
         self._thread = threading.Thread(target=self._run, name='physics', daemon=True)
 
@@ -611,16 +601,14 @@ class SimNode(Node):
                 self._reset()
                 box['message'] = 'reset to t = 0 and the initial pose'
             elif kind == 'pause':
-                if value and not self._paused:
-                    self._paused, self._pause_start = True, time.monotonic()
+                if value and not self.pacer.paused:
+                    self.pacer.pause()
                     self._run_start = None
                     self.get_logger().info(f'paused at t = {self._obs.ns * 1e-9:.3f} s')
-                elif not value and self._paused:
-                    self._paused = False
-                    self.gate.shift_wall(time.monotonic() - self._pause_start)
-                    self._anchor()
+                elif not value and self.pacer.paused:
+                    self.gate.shift_wall(self.pacer.resume(self._obs.ns))
                     self.get_logger().info('resumed')
-                box['message'] = 'paused' if self._paused else 'running'
+                box['message'] = 'paused' if self.pacer.paused else 'running'
             done.set()
 
     def _reset(self, reason: str | None = None) -> None:
@@ -633,13 +621,12 @@ class SimNode(Node):
         self.gate.reset(time.monotonic(), 0, grace=max(1.0, self.settings.watchdog_timeout))
         self._waiting = self._waits()
         self._publish()
-        self._republished = time.monotonic()
+        self.pacer.note_published()
         self._anchor()
         self.get_logger().info(f'reset to t = 0{"" if reason is None else " (" + reason + ")"}')
 
     def _anchor(self) -> None:
-        self._anchor_wall = time.monotonic()
-        self._anchor_ns = self._obs.ns
+        self.pacer.anchor(self._obs.ns)
 
     def _finish_run(self) -> None:
         # The last sample, with the command that answers it if it comes within one period.
@@ -652,13 +639,12 @@ class SimNode(Node):
 
     def _loop(self) -> None:
         s = self.settings
+        pacer = self.pacer
         period_ns = s.period_ns
         duration_ns = cv.ns_of_time(s.duration) if s.duration > 0 else None
-        self._paused = False
-        self._pause_start = 0.0
         self._waiting = self._waits()
         self._publish()
-        self._republished = time.monotonic()
+        pacer.note_published()
         self._anchor()
         if self._waiting:
             self.get_logger().info(
@@ -672,15 +658,15 @@ class SimNode(Node):
             self.get_logger().info('clock running')
         while not self.stop_event.is_set():
             self._serve_requests()
-            if self._paused:
-                time.sleep(0.005)
+            if pacer.paused:
+                pacer.idle()
                 continue
             if self._waiting:
                 if not self._ready_to_run():
-                    if time.monotonic() - self._republished >= WAITING_REPUBLISH:
+                    if pacer.republish_due():
                         self._publish()
-                        self._republished = time.monotonic()
-                    self.gate.wait_answer(self._obs.ns, 0.005)
+                        pacer.note_published()
+                    pacer.hold(self._obs.ns)
                     continue
                 self._waiting = False
                 # Once more, for the subscribers that have just matched (a recorder).
@@ -692,35 +678,13 @@ class SimNode(Node):
                 # Wall time of the run counts from here (not while waiting or paused).
                 self._run_start, self._run_wall0 = time.monotonic(), self._run_wall
             ns = self._obs.ns
-            if s.lockstep and not self.gate.tripped:
-                self._wait_for_answer(ns)
-                self._anchor()
-            else:
-                rate = s.real_time_factor if not s.lockstep else 1.0
-                deadline = self._anchor_wall + (ns + period_ns - self._anchor_ns) * 1e-9 / rate
-                delay = deadline - time.monotonic()
-                if delay > 0:
-                    time.sleep(delay)
-                lag = time.monotonic() - deadline
-                self.wake_error.add(lag)
-                if s.command_grace > 0 and self.gate.has_command and not self.gate.tripped \
-                        and self.gate.answered_ns() != ns:
-                    # The answer to the latest state is late: give it part of the period, but
-                    # only the part the tick does not need (or the loop falls behind).
-                    period = period_ns * 1e-9 / rate
-                    slack = period - self._tick_estimate - 0.1 * period - max(lag, 0.0)
-                    # Already late, the tick waits its whole grace anyway: catching up on held
-                    # commands runs the servo open loop for a burst of ticks, which a busy
-                    # machine turns into a diverging gait; the wall time lost is re-anchored.
-                    grace = s.command_grace * period
-                    wait = min(grace, slack) if slack > 0 else grace
-                    if wait > 0:
-                        self.gate.wait_answer(ns, wait)
-                if lag > max(MAX_LAG, 10 * period_ns * 1e-9 / rate):
-                    self.stats['overruns'] += 1
-                    self._anchor()
-                    self._warn('lag', f'{lag * 1e3:.0f} ms behind real time at t = '
-                               f'{ns * 1e-9:.3f} s: deadlines re-anchored')
+            wake = pacer.wake(ns, self._interrupted)
+            if wake.lag is not None:
+                self.wake_error.add(wake.lag)
+            if wake.reanchored:
+                self.stats['overruns'] += 1
+                self._warn('lag', f'{wake.lag * 1e3:.0f} ms behind real time at t = '
+                           f'{ns * 1e-9:.3f} s: deadlines re-anchored')
             if not self._requests.empty():
                 continue
             self._tick(ns)
@@ -730,6 +694,10 @@ class SimNode(Node):
                 self._finish_run()
                 self._run_wall = self._run_wall0 + time.monotonic() - self._run_start
                 return
+
+    def _interrupted(self) -> bool:
+        # Ends a lockstep wait for the answer: the node stops, or a request is to be served.
+        return self.stop_event.is_set() or not self._requests.empty()
 
     def _waits(self) -> bool:
         s = self.settings
@@ -744,14 +712,14 @@ class SimNode(Node):
 
     def _integrator_failed(self, ns: int, failure: str) -> None:
         self.stats['integrator_failures'] += 1
-        self._failures_in_a_row += 1
+        give_up = self.pacer.failed()
         self.get_logger().error(f'integrator failed stepping from t = {ns * 1e-9:.6f} s '
                                 f'({failure}): reset to the initial state')
         self._reset('integrator failure')
-        if self._failures_in_a_row < MAX_FAILURES_IN_A_ROW:
+        if not give_up:
             return
         self.stats['gave_up'] = True
-        what = f'{self._failures_in_a_row} times in a row, each within ' \
+        what = f'{self.pacer.failures_in_a_row} times in a row, each within ' \
             f'{FAILURE_WINDOW_NS * 1e-9:g} s of the start'
         if self.settings.duration > 0:
             self.get_logger().error(f'integrator failed {what}: ending the run')
@@ -759,26 +727,16 @@ class SimNode(Node):
         else:
             self.get_logger().error(f'integrator failed {what}: paused in the initial state '
                                     '(the pause service resumes, reset starts again)')
-            self._paused, self._pause_start = True, time.monotonic()
+            self.pacer.pause()
             self._run_start = None
-
-    def _wait_for_answer(self, ns: int) -> None:
-        # In slices, so that reset and pause requests are served while waiting.
-        end = time.monotonic() + self.gate.wall_timeout * 1.01
-        while not self.stop_event.is_set() and self._requests.empty():
-            left = end - time.monotonic()
-            if left <= 0 or self.gate.wait_answer(ns, min(left, 0.01)):
-                return
 
     def _tick(self, ns: int) -> None:
         wall = time.monotonic()
         self._tick_once(ns, wall)
         spent = time.monotonic() - wall
         self.tick_time.add(spent)
-        # A running estimate of the tick's cost, for the command grace (median-like: slow to
-        # follow the occasional long tick).
-        self._tick_estimate += 0.02 * (min(spent, 2 * self._tick_estimate + 1e-4)
-                                       - self._tick_estimate)
+        # The tick's cost, for the command grace.
+        self.pacer.tick_cost(spent)
 
     def _tick_once(self, ns: int, wall: float) -> None:
         currents, event = self.gate.held(wall, ns)
@@ -804,9 +762,7 @@ class SimNode(Node):
             self._integrator_failed(ns, failure)
             return
         self.stats['ticks'] += 1
-        if self._obs.ns > FAILURE_WINDOW_NS:
-            self._failures_in_a_row = 0
-        self._tick_estimate = 1e-3 / self.settings.publish_rate
+        self.pacer.stepped(self._obs.ns)
         sent = self._sent.get(self._obs.ns)
         if arrival > self._last_arrival and sent is not None:
             self.command_to_state.add(sent - arrival)
