@@ -308,11 +308,15 @@ def test_user_gait_from_file(tmp_path):
     (lambda d: d.update(extra=1), 'extra'),
 ])
 def test_bad_gaits_file_names_file_and_key(tmp_path, mutate, key):
+    _assert_refused(tmp_path, mutate, key, load_gaits)
+
+
+def _assert_refused(tmp_path, mutate, key, load):
     data = copy.deepcopy(_gaits_data())
     mutate(data)
     path = _write(tmp_path, data)
     with pytest.raises(ValueError) as info:
-        load_gaits(path)
+        load(path)
     message = str(info.value)
     assert str(path) in message and f"{key}'" in message, message
     assert '\n' not in message
@@ -414,9 +418,4 @@ def test_a_row_with_legs_only_defaults_to_the_first_gait_listing_the_model(tmp_p
     (lambda d: d['models']['quad'].update(gait='trot'), 'models.quad.gait'),
 ])
 def test_bad_model_table_names_file_and_key(tmp_path, mutate, key):
-    data = copy.deepcopy(_gaits_data())
-    mutate(data)
-    path = _write(tmp_path, data)
-    with pytest.raises(ValueError) as info:
-        load_models(path)
-    assert str(path) in str(info.value) and f"{key}'" in str(info.value), str(info.value)
+    _assert_refused(tmp_path, mutate, key, load_models)
