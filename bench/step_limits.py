@@ -19,7 +19,7 @@ import json
 import math
 import sys
 
-from quad_bg_sim.metrics import compute_metrics
+from quad_bg_sim.analysis.metrics import compute_metrics
 from quad_bg_sim.models import MODELS
 from quad_bg_sim.plant import SimulationError
 from quad_bg_sim.runner import run, RunConfig

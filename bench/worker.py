@@ -87,7 +87,7 @@ class Session:
         from quad_gait.servo import load_servo
         from quad_bg_sim.models import build_model
         from quad_bg_sim.plant import Plant
-        from quad_bg_sim.record import RunRecord
+        from quad_bg_sim.analysis.run_record import RunRecord
         from quad_bg_sim.runner import make_controller, resolve_gait
         self.t_import = time.perf_counter()
         from quad_bg_sim.cli.common import parse_assignments

@@ -16,9 +16,9 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 import nodes_support  # noqa: E402,F401,I100  (puts the packages on sys.path)
 
 from quad_bg_sim import conversions as cv  # noqa: E402,I100
+from quad_bg_sim.analysis.run_record import RunRecord  # noqa: E402
 from quad_bg_sim.models import build_model  # noqa: E402
 from quad_bg_sim.plant import Plant, SimulationError  # noqa: E402
-from quad_bg_sim.record import RunRecord  # noqa: E402
 from quad_bg_sim.runner import make_controller, resolve_gait  # noqa: E402
 
 LEG = ('leg_link1', 'leg_link2')

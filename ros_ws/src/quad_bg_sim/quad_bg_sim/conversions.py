@@ -33,9 +33,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA, Float64MultiArray, MultiArrayDimension, String
 from visualization_msgs.msg import Marker, MarkerArray
 
+from .analysis.run_record import RunRecord, SAMPLE_FIELDS
 from .models import Model
 from .plant import SimulationError
-from .record import RunRecord, SAMPLE_FIELDS
 
 STAMP_PREFIX = 'stamp='
 # Kinds of bad motor command the gate reports (each warned about once per throttle period).

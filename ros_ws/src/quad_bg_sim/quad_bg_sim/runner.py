@@ -20,12 +20,12 @@ import yaml
 from quad_gait.gaits import Gait, load_gaits
 from quad_gait.servo import JointServo, load_servo
 
+from .analysis.metrics import MetricsAccumulator
+from .analysis.run_record import RunRecord
 from .bondgraph.integrate import DEFAULT_METHOD
 from .config import config_path
-from .metrics import MetricsAccumulator
 from .models import build_model, Model
 from .plant import Plant
-from .record import RunRecord
 
 STEP_LIMITS_FILE = 'step_limits.yaml'
 # Samples the runner holds before it hands them to the metrics (and to the kept record).

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from quad_bg_sim import runner
-from quad_bg_sim.metrics import compute_metrics
+from quad_bg_sim.analysis.metrics import compute_metrics
 from quad_bg_sim.models import MODELS
 from quad_bg_sim.runner import (accuracy_warning, check_record_fits, check_steps, run,
                                 run_streamed, RunConfig, step_limits)

@@ -1,5 +1,5 @@
 """
-A recorded run as a :class:`~quad_bg_sim.record.RunRecord`.
+A recorded run as a :class:`~quad_bg_sim.analysis.run_record.RunRecord`.
 
 Bags then go through the same metrics and plots as offline runs.
 
@@ -24,7 +24,7 @@ from mcap.records import Schema
 from mcap_ros2.decoder import DecoderFactory
 import numpy as np
 
-from quad_bg_sim.record import RunRecord
+from quad_bg_sim.analysis.run_record import RunRecord
 from quad_msgs_tools.errors import BagError
 from quad_msgs_tools.reader import BagReader
 

@@ -16,9 +16,9 @@ from pathlib import Path
 import re
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
-from quad_bg_sim.metrics import compute_metrics
+from quad_bg_sim.analysis.metrics import compute_metrics
+from quad_bg_sim.analysis.run_record import RunRecord
 from quad_bg_sim.models import build_model
-from quad_bg_sim.record import RunRecord
 from quad_bg_sim.runner import resolve_gait, run, RunConfig
 
 # Settings every record's meta carries when the offline runner made it (a bag may lack some).
@@ -59,7 +59,8 @@ class Comparison:
     What :func:`write_comparison` produced.
 
     :param table: the markdown table (one row per run).
-    :param metrics: run label -> its metrics (:func:`quad_bg_sim.metrics.compute_metrics`).
+    :param metrics: run label -> its metrics
+        (:func:`quad_bg_sim.analysis.metrics.compute_metrics`).
     :param differences: settings and parameters that differ between the runs.
     :param files: ``table``, ``metrics``, ``body_x``, ``path_xy`` and ``angles_<label>`` ->
         the file written.
@@ -344,7 +345,7 @@ def write_comparison(records: Mapping[str, RunRecord], out: str | Path) -> Compa
     """
     if not records:
         raise ValueError('no runs to compare')
-    from quad_bg_sim.plots import plot_body_x, plot_joint_angles, plot_paths
+    from quad_bg_sim.analysis.plots import plot_body_x, plot_joint_angles, plot_paths
 
     out = check_output_dir(out)
     metrics = {}

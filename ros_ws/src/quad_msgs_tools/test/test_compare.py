@@ -13,7 +13,7 @@ import subprocess
 
 import pytest
 
-from quad_bg_sim.metrics import compute_metrics
+from quad_bg_sim.analysis.metrics import compute_metrics
 from quad_bg_sim.runner import run, RunConfig
 from quad_msgs_tools.compare import (check_output_dir, comparison_table, file_label,
                                      offline_configs, parameter_differences, parse_gaits,

@@ -66,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f'simulate: note: the run record keeps the first {args.record_duration:g} s'
                   ' (--record-duration); the metrics cover the whole run', file=sys.stderr)
         if args.plot:
-            from ..plots import plot_joint_angles
+            from ..analysis.plots import plot_joint_angles
             metrics['plot'] = str(plot_joint_angles(record, args.plot))
         if args.json:
             print(json.dumps(metrics))

@@ -101,13 +101,13 @@ from quad_gait.nodes import (declare_parameters, ExecutorThread, fail, init_ros,
                              ParameterSpec, PumpedCallbackGroup, TopicPump)
 
 from .. import conversions as cv
+from ..analysis.metrics import compute_metrics
+from ..analysis.run_record import RunRecord
 from ..bondgraph.integrate import METHODS
 from ..cli.common import check_writable, parse_assignments, USER_ERRORS
 from ..config import config_path
-from ..metrics import compute_metrics
 from ..models import build_model, MODELS
 from ..plant import Plant
-from ..record import RunRecord
 from ..runner import (accuracy_warning, check_steps, control_period_problem, DEFAULT_GAIT,
                       resolve_gait)
 from ..urdf import urdf_from_model

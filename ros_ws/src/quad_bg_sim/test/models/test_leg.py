@@ -13,7 +13,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from quad_bg_sim.metrics import compute_metrics
+from quad_bg_sim.analysis.metrics import compute_metrics
 from quad_bg_sim.runner import run, RunConfig
 from quad_gait.gaits import load_gaits
 

@@ -12,8 +12,8 @@ from typing import Callable
 import numpy as np
 import pytest
 
-from quad_bg_sim.metrics import compute_metrics
-from quad_bg_sim.record import RunRecord
+from quad_bg_sim.analysis.metrics import compute_metrics
+from quad_bg_sim.analysis.run_record import RunRecord
 from quad_bg_sim.runner import run, RunConfig
 
 DURATION = 10.0

@@ -1,5 +1,5 @@
 """
-Run metrics (MODEL.md §11) from a :class:`~quad_bg_sim.record.RunRecord`.
+Run metrics (MODEL.md §11) from a :class:`~quad_bg_sim.analysis.run_record.RunRecord`.
 
 One code path: offline runs and recorded bags both become a RunRecord first. Energies come
 from the cumulative group energies, so the positive-only drive energy is the sum of each motor's
@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from .record import RunRecord
+from .run_record import RunRecord
 
 
 def _per_joint(record: RunRecord, values: np.ndarray) -> dict[str, float]:

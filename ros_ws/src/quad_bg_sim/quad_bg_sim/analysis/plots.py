@@ -13,7 +13,7 @@ import matplotlib
 matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402 (the backend must be chosen first)
 
-from .record import RunRecord  # noqa: E402
+from .run_record import RunRecord  # noqa: E402
 
 
 def _save(fig, path: str | Path) -> Path:

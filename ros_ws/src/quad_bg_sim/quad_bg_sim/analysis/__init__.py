@@ -1,0 +1,1 @@
+"""Run analysis: the run record, its metrics and plots (numpy; matplotlib when plotting)."""
