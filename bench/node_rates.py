@@ -65,7 +65,7 @@ def _probe(domain: int, window: float, settle: float, ready: threading.Event,
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
 
-    from quad_gait.nodes import PumpedCallbackGroup, TopicPump
+    from quad_gait.node_support import PumpedCallbackGroup, TopicPump
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain)
     node = rclpy.create_node('bench_probe', context=context, start_parameter_services=False)

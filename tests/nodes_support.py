@@ -166,7 +166,7 @@ class Probe:
         import rclpy
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-        from quad_gait.nodes import PumpedCallbackGroup, TopicPump
+        from quad_gait.node_support import PumpedCallbackGroup, TopicPump
 
         self._rclpy = rclpy
         self.context = rclpy.Context()

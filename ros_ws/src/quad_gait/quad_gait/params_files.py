@@ -13,7 +13,7 @@ wildcard section (``/**:``), which a launch file shares among all its nodes, a n
 node may own is a warning.
 
 Pure: no rclpy. The specs are any objects with ``name``, ``kind``, ``low``, ``high``
-(quad_gait.nodes.ParameterSpec).
+(quad_gait.node_support.ParameterSpec).
 """
 
 import difflib

@@ -97,8 +97,9 @@ from std_srvs.srv import SetBool, Trigger
 from visualization_msgs.msg import MarkerArray
 
 from quad_gait.gaits import load_gaits
-from quad_gait.nodes import (declare_parameters, ExecutorThread, fail, init_ros, node_defaults,
-                             ParameterSpec, PumpedCallbackGroup, TopicPump)
+from quad_gait.node_support import (declare_parameters, ExecutorThread, fail, init_ros,
+                                    node_defaults, ParameterSpec, PumpedCallbackGroup,
+                                    TopicPump)
 
 from .. import conversions as cv
 from ..analysis.metrics import compute_metrics

@@ -36,8 +36,9 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 
 from quad_gait.config import config_path
 from quad_gait.gaits import Gait, load_gaits
-from quad_gait.nodes import (declare_parameters, ExecutorThread, fail, init_ros, node_defaults,
-                             ParameterSpec, PumpedCallbackGroup, TopicPump)
+from quad_gait.node_support import (declare_parameters, ExecutorThread, fail, init_ros,
+                                    node_defaults, ParameterSpec, PumpedCallbackGroup,
+                                    TopicPump)
 from quad_gait.servo import JointServo, load_servo, ServoGains
 
 DEFAULTS_FILE = 'gait_node.yaml'
