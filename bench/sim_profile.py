@@ -34,7 +34,7 @@ FRAMES = {
     'the C step (BoundKernel.rosenbrock)': 'BoundKernel.rosenbrock ',
     'energy bookkeeping (Derived.powers)': 'Derived.powers ',
     'energy bookkeeping, C (BoundKernel.group_powers)': 'BoundKernel.group_powers ',
-    'observation (conversions.Observer)': 'Observer.',
+    'observation (observation.StateSampler)': 'StateSampler.',
 }
 
 

@@ -85,9 +85,10 @@ class Session:
 
     def __init__(self, args: argparse.Namespace) -> None:
         from quad_gait.servo import load_servo
-        from quad_bg_sim.models import build_model
-        from quad_bg_sim.plant import Plant
         from quad_bg_sim.analysis.run_record import RunRecord
+        from quad_bg_sim.models import build_model
+        from quad_bg_sim.observation import StateSampler
+        from quad_bg_sim.plant import Plant
         from quad_bg_sim.runner import make_controller, resolve_gait
         self.t_import = time.perf_counter()
         from quad_bg_sim.cli.common import parse_assignments
@@ -112,6 +113,7 @@ class Session:
         self.plant = Plant(model, step=args.step, method=args.method, initial_angles=start,
                            solver_options=options, native=not args.python)
         self.model, self.controller = model, controller
+        self.sampler = StateSampler(self.plant, plant_powers=True)
         self.n_sub = int(round(args.control_period / args.step))
         self.n_control = int(round(args.duration / args.control_period))
         self.record = RunRecord.empty(model, self.gait_name if model.walking else None,
@@ -152,7 +154,7 @@ class Session:
                         record.body[k] = plant.body_state()
                         record.stance[k] = [c.stance for c in plant.contacts.values()]
                 else:
-                    record.sample(k, plant, ref, currents, t)
+                    record.store(k, self.sampler.observe(plant), ref, currents, t)
                 r1 = clock()
                 control_s += r0 - c0
                 record_s += r1 - r0

@@ -23,8 +23,10 @@ from nodes_support import (  # noqa: E402,I100
 from sensor_msgs.msg import JointState  # noqa: E402,I100
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
-from quad_bg_sim import conversions as cv  # noqa: E402
+from quad_bg_sim.command_gate import COMMAND_PROBLEMS  # noqa: E402
+from quad_bg_sim.messages import joint_state_msg  # noqa: E402
 from quad_bg_sim.models import build_model  # noqa: E402
+from quad_gait.protocol import labelled_array, stamp_ns  # noqa: E402
 
 pytestmark = [pytest.mark.dds, pytest.mark.slow]
 
@@ -54,7 +56,7 @@ def test_a_flood_of_commands_is_dropped_and_reported_and_the_states_stay_consecu
     joints = build_model('leg').joints
     metrics = tmp_path / 'metrics.json'
     probe = Probe(domain, {'joint_states': JointState})
-    command = cv.labelled_array(joints, [0.5, -0.5])
+    command = labelled_array(joints, [0.5, -0.5])
     sent = 0
     try:
         with processes(sim(tmp_path, domain, model='leg', wait_for_commands=False,
@@ -81,7 +83,7 @@ def test_a_flood_of_commands_is_dropped_and_reported_and_the_states_stay_consecu
     assert alive and code == 0, log[-3000:]
     assert 'Traceback' not in log
     # Every state one period after the one before: the flood made the simulator skip none.
-    t = np.array([cv.stamp_ns(m.header.stamp) for m in states])
+    t = np.array([stamp_ns(m.header.stamp) for m in states])
     assert len(t) > 100 and (np.diff(t) == 2_000_000).all(), np.unique(np.diff(t))
     assert all(np.isfinite(m.position).all() for m in states)
     report = json.loads(metrics.read_text())['sim_node']
@@ -116,12 +118,12 @@ def test_a_command_answering_an_older_state_than_the_held_one_is_rejected(tmp_pa
             publisher = matched(probe, 'motor_currents', Float64MultiArray)
             probe.wait_for('joint_states', 3, 10)
             for _ in range(3):
-                latest = cv.stamp_ns(probe.received['joint_states'][-1][1].header.stamp)
+                latest = stamp_ns(probe.received['joint_states'][-1][1].header.stamp)
                 # The newer answer, the same one again (accepted), then an older one.
-                publisher.publish(cv.labelled_array(joints, [1.0, 1.0], answers_ns=latest))
-                publisher.publish(cv.labelled_array(joints, [2.0, 2.0], answers_ns=latest))
-                publisher.publish(cv.labelled_array(joints, [3.0, 3.0],
-                                                    answers_ns=latest - 20_000_000))
+                publisher.publish(labelled_array(joints, [1.0, 1.0], answers_ns=latest))
+                publisher.publish(labelled_array(joints, [2.0, 2.0], answers_ns=latest))
+                publisher.publish(labelled_array(joints, [3.0, 3.0],
+                                                 answers_ns=latest - 20_000_000))
                 time.sleep(0.3)
             time.sleep(0.5)
             code = s.stop()
@@ -131,7 +133,7 @@ def test_a_command_answering_an_older_state_than_the_held_one_is_rejected(tmp_pa
     assert code == 0 and 'Traceback' not in log
     report = json.loads(metrics.read_text())['sim_node']
     assert report['commands_accepted'] == 6
-    assert report['commands_rejected'] == dict.fromkeys(cv.COMMAND_PROBLEMS, 0) | {
+    assert report['commands_rejected'] == dict.fromkeys(COMMAND_PROBLEMS, 0) | {
         'out_of_order': 3}
     lines = warnings(log, 'out of order, rejected')
     assert len(lines) == 1 and 'older than the one the held command answers' in lines[0]
@@ -143,7 +145,7 @@ def test_the_gait_node_says_how_many_warnings_it_held_back(tmp_path):
     domain = 77
     joints = build_model('quad').joints
     probe = Probe(domain, {'motor_currents': Float64MultiArray})
-    bad = cv.joint_state_msg(2, joints, [0.2] * 7, [0.0] * 8)
+    bad = joint_state_msg(2, joints, [0.2] * 7, [0.0] * 8)
     try:
         g = NodeProcess(executable('quad_gait', 'trot') + params(model='quad'), domain,
                         tmp_path / 'trot.log')

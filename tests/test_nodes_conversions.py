@@ -15,53 +15,61 @@ import pytest
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 import nodes_support  # noqa: E402,F401,I100  (puts the packages on sys.path)
 
-from quad_bg_sim import conversions as cv  # noqa: E402,I100
-from quad_bg_sim.analysis.run_record import RunRecord  # noqa: E402
+from quad_bg_sim.analysis.run_record import load_record, RunRecord, save_record  # noqa: E402,I100
+from quad_bg_sim.command_gate import CommandGate, Throttle, Verdict  # noqa: E402
+from quad_bg_sim.geometry import hip_height, leg_points, robot_points  # noqa: E402
+from quad_bg_sim.messages import (  # noqa: E402
+    contact_labels, contact_values, energy_labels, energy_values, joint_state_msg,
+    MarkerBuilder, odometry_msg, read_joint_state, StateMessages, yaw_of)
 from quad_bg_sim.models import build_model  # noqa: E402
+from quad_bg_sim.observation import advance, Observation, StateSampler  # noqa: E402
 from quad_bg_sim.plant import Plant, SimulationError  # noqa: E402
 from quad_bg_sim.runner import make_controller, resolve_gait  # noqa: E402
+from quad_bg_sim.stats import Percentiles  # noqa: E402
+from quad_gait.protocol import (  # noqa: E402
+    labelled_array, ns_of_time, parse_stamp_label, read_labelled, stamp, stamp_label, stamp_ns)
 
 LEG = ('leg_link1', 'leg_link2')
 
 
 # -- labelled arrays and stamps ---------------------------------------------------------------
 def test_labelled_array_round_trip_with_stamp():
-    msg = cv.labelled_array(LEG, [1.5, -2.0], answers_ns=12_345_000_001)
+    msg = labelled_array(LEG, [1.5, -2.0], answers_ns=12_345_000_001)
     assert [d.label for d in msg.layout.dim] == ['leg_link1', 'leg_link2',
                                                  'stamp=12.345000001']
     assert [(d.size, d.stride) for d in msg.layout.dim[:2]] == [(1, 1), (1, 1)]
-    labels, data, stamp_text = cv.read_labelled(msg)
+    labels, data, stamp_text = read_labelled(msg)
     assert labels == LEG and data.tolist() == [1.5, -2.0]
-    assert cv.parse_stamp_label(stamp_text) == 12_345_000_001
+    assert parse_stamp_label(stamp_text) == 12_345_000_001
 
 
 @pytest.mark.parametrize('label', ['stamp=1.5', 'stamp=x.000000000', 'stamp=1', 'stamp=',
                                    'time=1.000000000', 'stamp=-1.000000000'])
 def test_malformed_stamp_labels_are_rejected(label):
     with pytest.raises(ValueError, match='stamp='):
-        cv.parse_stamp_label(label)
+        parse_stamp_label(label)
 
 
 def test_stamps_are_exact_nanoseconds():
     # 10000 steps of 1 ms do not sum to 10.0 in floating point; the stamp must still be 10 s.
     t = sum([1e-3] * 10000)
     assert t != 10.0
-    ns = cv.ns_of_time(t)
+    ns = ns_of_time(t)
     assert ns == 10_000_000_000
-    assert cv.stamp_ns(cv.stamp(ns)) == ns
-    assert (cv.stamp(ns).sec, cv.stamp(ns).nanosec) == (10, 0)
+    assert stamp_ns(stamp(ns)) == ns
+    assert (stamp(ns).sec, stamp(ns).nanosec) == (10, 0)
 
 
 # -- the command gate -------------------------------------------------------------------------
 def gate(**kw):
-    g = cv.CommandGate(LEG, current_limit=kw.get('limit', 100.0),
-                       watchdog_timeout=kw.get('timeout', 0.2), max_age=kw.get('max_age', 0.02))
+    g = CommandGate(LEG, current_limit=kw.get('limit', 100.0),
+                    watchdog_timeout=kw.get('timeout', 0.2), max_age=kw.get('max_age', 0.02))
     g.published(1_000_000_000)
     return g
 
 
 def stamp_of(seconds):
-    return cv.stamp_label(cv.ns_of_time(seconds))
+    return stamp_label(ns_of_time(seconds))
 
 
 @pytest.mark.parametrize('labels, values, stamp_text, problem, words', [
@@ -98,7 +106,7 @@ def test_commands_beyond_the_limit_are_clamped_and_held():
 
 def test_unlabelled_and_fresh_stamped_commands_are_accepted():
     g = gate()
-    assert g.offer((), np.array([1.0, 2.0]), None, wall=1.0) == cv.Verdict(True)
+    assert g.offer((), np.array([1.0, 2.0]), None, wall=1.0) == Verdict(True)
     # Answering the latest state or one 20 ms (max_age) older is fresh (the older one first:
     # after the newer one it would be out of order).
     assert g.offer(LEG, np.array([1.0, 2.0]), stamp_of(0.98), wall=1.0).accepted
@@ -112,13 +120,13 @@ def test_watchdog_trips_once_on_wall_or_sim_time_and_recovers(wall, sim_s):
     g = gate(timeout=0.2)
     g.offer(LEG, np.array([5.0, 6.0]), None, wall=0.0)
     assert g.held(0.1, 1_100_000_000) == (pytest.approx(np.array([5.0, 6.0])), None)
-    currents, event = g.held(wall, cv.ns_of_time(sim_s))
+    currents, event = g.held(wall, ns_of_time(sim_s))
     assert currents.tolist() == [0.0, 0.0] and event == 'tripped'
-    assert g.held(wall + 0.01, cv.ns_of_time(sim_s)) == (pytest.approx(np.zeros(2)), None)
+    assert g.held(wall + 0.01, ns_of_time(sim_s)) == (pytest.approx(np.zeros(2)), None)
     assert g.trips == 1 and g.tripped
-    g.published(cv.ns_of_time(sim_s))
+    g.published(ns_of_time(sim_s))
     g.offer(LEG, np.array([7.0, 8.0]), None, wall=wall + 0.02)
-    currents, event = g.held(wall + 0.03, cv.ns_of_time(sim_s))
+    currents, event = g.held(wall + 0.03, ns_of_time(sim_s))
     assert currents.tolist() == [7.0, 8.0] and event == 'recovered'
 
 
@@ -132,7 +140,7 @@ def test_after_a_reset_answers_to_old_states_are_dropped_quietly():
     g = gate()
     g.reset(wall=10.0, latest_ns=0, grace=1.0)
     late = g.offer(LEG, np.array([1.0, 2.0]), stamp_of(0.8), wall=10.1)
-    assert late == cv.Verdict(False) and sum(g.counts.values()) == 0
+    assert late == Verdict(False) and sum(g.counts.values()) == 0
     # After the grace period the same command is a bad stamp.
     assert g.offer(LEG, np.array([1.0, 2.0]), stamp_of(0.8), wall=11.5).problem == 'bad_stamp'
 
@@ -147,7 +155,7 @@ def test_wait_answer_matches_the_stamp():
 
 
 def test_throttle_allows_one_warning_per_kind_per_period():
-    th = cv.Throttle(5.0)
+    th = Throttle(5.0)
     assert th.ready('stale', 0.0) and th.ready('non_finite', 0.1)
     assert not th.ready('stale', 4.9)
     assert th.ready('stale', 5.0)
@@ -171,7 +179,7 @@ def test_out_of_order_commands_are_rejected_and_the_newer_one_held():
 def test_a_repeated_answer_to_the_same_state_replaces_the_held_one():
     g = gate()
     assert g.offer(LEG, np.array([1.0, 2.0]), stamp_of(1.0), wall=1.0).accepted
-    assert g.offer(LEG, np.array([3.0, 4.0]), stamp_of(1.0), wall=1.001) == cv.Verdict(True)
+    assert g.offer(LEG, np.array([3.0, 4.0]), stamp_of(1.0), wall=1.001) == Verdict(True)
     assert g.held(1.002, 1_000_000_000)[0].tolist() == [3.0, 4.0]
     assert sum(g.counts.values()) == 0
 
@@ -198,13 +206,13 @@ def test_after_a_reset_small_stamps_are_in_order_again():
     g.reset(wall=4.0, latest_ns=0, grace=1.0)
     g.published(2_000_000)
     assert g.offer(LEG, np.array([3.0, 4.0]), stamp_of(0.002), wall=4.1).accepted
-    assert g.offer(LEG, np.array([5.0, 6.0]), stamp_of(0.0), wall=4.2) == cv.Verdict(False)
+    assert g.offer(LEG, np.array([5.0, 6.0]), stamp_of(0.0), wall=4.2) == Verdict(False)
     assert g.counts['out_of_order'] == 1
 
 
 def test_flood_admits_a_few_commands_per_published_state():
-    g = cv.CommandGate(LEG, 100.0, 0.2, 0.02, flood_per_state=4, flood_rate=0.0,
-                       flood_burst=10)
+    g = CommandGate(LEG, 100.0, 0.2, 0.02, flood_per_state=4, flood_rate=0.0,
+                    flood_burst=10)
     # A burst up to flood_burst passes, then only flood_per_state per state published.
     assert all(g.admit(1.0) for _ in range(10))
     assert not g.admit(1.0) and g.counts['flood'] == 1
@@ -219,8 +227,8 @@ def test_flood_admits_a_few_commands_per_published_state():
 
 
 def test_flood_rate_admits_a_steady_source_at_a_low_publish_rate():
-    g = cv.CommandGate(LEG, 100.0, 0.2, 0.02, flood_per_state=4, flood_rate=200.0,
-                       flood_burst=10)
+    g = CommandGate(LEG, 100.0, 0.2, 0.02, flood_per_state=4, flood_rate=200.0,
+                    flood_burst=10)
     # 100 commands per second for 5 s with no state published: all admitted.
     assert all(g.admit(k * 0.01) for k in range(500))
     # 2000 per second: about 200 per second admitted (no state published).
@@ -230,7 +238,7 @@ def test_flood_rate_admits_a_steady_source_at_a_low_publish_rate():
 
 
 def test_throttle_counts_what_it_held_back_since_the_last_warning():
-    th = cv.Throttle(5.0)
+    th = Throttle(5.0)
     assert th.check('stale', 0.0) == 0
     assert th.check('stale', 1.0) is None and th.check('stale', 2.0) is None
     assert th.check('flood', 2.5) == 0 and th.check('flood', 3.0) is None
@@ -238,7 +246,7 @@ def test_throttle_counts_what_it_held_back_since_the_last_warning():
     assert th.check('stale', 10.0) == 0
     assert th.suppressed == {'stale': 2, 'flood': 1}
     assert th.summary() == 'warnings not logged (throttled): 1 flood, 2 stale'
-    assert cv.Throttle(5.0).summary() is None
+    assert Throttle(5.0).summary() is None
 
 
 # -- observation and the run record -----------------------------------------------------------
@@ -256,14 +264,31 @@ def stepped(request):
     return model, plant, controller
 
 
+def _plant_sample(record, k, plant, reference, currents):
+    # Sample k from the plant's own accessors, each evaluating the state again.
+    record.t[k] = plant.t
+    record.theta[k] = plant.joint_positions()
+    record.omega[k] = plant.joint_velocities()
+    record.reference[k] = reference
+    record.currents[k] = currents
+    record.energies[k] = plant.energies
+    record.stored[k] = plant.stored_energy() - plant.initial_energy
+    record.residual[k] = plant.power_balance_residual()
+    if record.walking:
+        record.body[k] = plant.body_state()
+        record.stance[k] = [plant.contacts[leg].stance for leg in record.legs]
+        traction = plant.traction()
+        record.slip[k] = [np.hypot(traction[leg][2], traction[leg][3]) for leg in record.legs]
+
+
 def test_stored_sample_is_the_runner_sample(stepped):
     model, plant, controller = stepped
     ref, currents = controller.command(plant.t, plant.joint_positions(),
                                        plant.joint_velocities())
     ours = RunRecord.empty(model, 'g', 1, plant.power_names)
     theirs = RunRecord.empty(model, 'g', 1, plant.power_names)
-    cv.store_sample(ours, 0, cv.Observer(plant).observe(plant), ref, currents)
-    theirs.sample(0, plant, ref, currents)
+    ours.store(0, StateSampler(plant).observe(plant), ref, currents)
+    _plant_sample(theirs, 0, plant, ref, currents)
     for name in ('theta', 'omega', 'reference', 'currents', 'body', 'stance', 'slip',
                  'energies', 'stored', 'residual'):
         np.testing.assert_array_equal(getattr(ours, name), getattr(theirs, name), err_msg=name)
@@ -272,16 +297,16 @@ def test_stored_sample_is_the_runner_sample(stepped):
 
 def test_observation_matches_the_plant(stepped):
     model, plant, _ = stepped
-    obs = cv.Observer(plant).observe(plant)
+    obs = StateSampler(plant).observe(plant)
     np.testing.assert_array_equal(obs.torque, plant.motor_torques())
     powers = plant.powers()
     assert obs.drive_power.tolist() == [powers[f'drive_{j}'] for j in model.joints]
-    labels = cv.contact_labels(model.legs) if model.walking else []
-    values = dict(zip(labels, cv.contact_values(obs)))
+    labels = contact_labels(model.legs) if model.walking else []
+    values = dict(zip(labels, contact_values(obs)))
     for leg, (f_t, f_n, s_t, s_n) in plant.traction().items():
         assert values[f'{leg}/F_t'] == f_t and values[f'{leg}/slip_n'] == s_n
         assert values[f'{leg}/stance'] == float(plant.stance()[leg])
-    energy = dict(zip(cv.energy_labels(plant.power_names), cv.energy_values(obs)))
+    energy = dict(zip(energy_labels(plant.power_names), energy_values(obs)))
     assert energy['stored_change'] == plant.stored_energy() - plant.initial_energy
     assert energy['power_balance_residual'] == plant.power_balance_residual() < 1e-9
     assert set(plant.power_names) < set(energy)
@@ -290,13 +315,13 @@ def test_observation_matches_the_plant(stepped):
 def test_record_resize_save_and_load(tmp_path, stepped):
     model, plant, controller = stepped
     record = RunRecord.empty(model, 'g', 2, plant.power_names)
-    obs = cv.Observer(plant).observe(plant)
+    obs = StateSampler(plant).observe(plant)
     for k in range(2):
-        cv.store_sample(record, k, obs, obs.theta, np.ones(len(model.joints)) * k)
+        record.store(k, obs, obs.theta, np.ones(len(model.joints)) * k)
     grown = record.resized(5)
     assert len(grown.t) == 5 and grown.currents[1].tolist() == [1.0] * len(model.joints)
     assert not grown.currents[2:].any()
-    back = cv.load_record(cv.save_record(grown.resized(2), tmp_path / 'r.npz'))
+    back = load_record(save_record(grown.resized(2), tmp_path / 'r.npz'))
     assert back.joints == model.joints and back.power_names == plant.power_names
     for name in ('t', 'theta', 'currents', 'energies', 'stance'):
         np.testing.assert_array_equal(getattr(back, name), getattr(record, name))
@@ -307,7 +332,7 @@ def test_load_record_of_a_bad_file_names_it(tmp_path):
     bad = tmp_path / 'bad.npz'
     bad.write_text('not a record')
     with pytest.raises(ValueError, match='bad.npz: not a run record'):
-        cv.load_record(bad)
+        load_record(bad)
 
 
 class _FailingPlant:
@@ -326,12 +351,12 @@ class _FailingPlant:
     (_FailingPlant(y=(1.0, math.nan)), 'not finite'),
 ])
 def test_advance_reports_integrator_failures(plant, words):
-    assert words in cv.advance(plant, 2)
+    assert words in advance(plant, 2)
 
 
 def test_advance_of_a_healthy_plant_returns_none(stepped):
     _, plant, _ = stepped
-    assert cv.advance(plant, 1) is None
+    assert advance(plant, 1) is None
 
 
 # -- geometry and messages --------------------------------------------------------------------
@@ -340,7 +365,7 @@ def test_leg_points_are_the_closed_form(model_id):
     model = build_model(model_id)
     rng = np.random.default_rng(3)
     theta = rng.uniform(-0.8, 0.8, len(model.joints))
-    for leg, points in cv.leg_points(model, theta).items():
+    for leg, points in leg_points(model, theta).items():
         idx = [i for i, j in enumerate(model.joints) if model.leg_of(j) == leg]
         lengths = [model.link_lengths[model.joints[i]] for i in idx]
         x = sum(L * math.sin(theta[i]) for L, i in zip(lengths, idx))
@@ -354,8 +379,8 @@ def test_robot_points_follow_the_body_pose():
     theta = np.full(len(model.joints), 0.2)
     yaw = 0.7
     pose = np.array([1.0, -2.0, 0.0, math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
-    world = cv.robot_points(model, pose, theta, lift=0.5)
-    local = cv.leg_points(model, theta)
+    world = robot_points(model, pose, theta, lift=0.5)
+    local = leg_points(model, theta)
     for leg, (hx, hy) in model.hips.items():
         fx, fz = hx + local[leg][-1][0], local[leg][-1][1]
         expected = [1.0 + math.cos(yaw) * fx - math.sin(yaw) * hy,
@@ -366,12 +391,12 @@ def test_robot_points_follow_the_body_pose():
 def test_markers_show_body_links_and_feet_by_stance():
     model = build_model('quad')
     theta = np.full(len(model.joints), 0.1)
-    obs = cv.Observation(
+    obs = Observation(
         ns=2_000_000, theta=theta, omega=theta, torque=theta, drive_power=theta,
         energies=np.zeros(3), stored_change=0.0, residual=0.0, body=np.zeros(6),
         pose=np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]), twist=np.zeros(6),
         stance=np.array([True, False, True, False]), traction=np.zeros((4, 4)))
-    builder = cv.MarkerBuilder(model, cv.hip_height(model, theta))
+    builder = MarkerBuilder(model, hip_height(model, theta))
     markers = builder.build(obs.ns, obs).markers
     assert [m.ns for m in markers] == ['body', 'links', 'feet']
     assert all(m.header.frame_id == 'odom' and m.header.stamp.nanosec == 2_000_000
@@ -388,53 +413,53 @@ def test_markers_show_body_links_and_feet_by_stance():
 def test_odometry_message_carries_pose_and_body_twist():
     yaw = -1.2
     pose = np.array([3.0, 4.0, 0.0, math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
-    msg = cv.odometry_msg(1_500_000_000, pose, np.array([0.4, 0.01, 0.0, 0.0, 0.0, 0.05]))
+    msg = odometry_msg(1_500_000_000, pose, np.array([0.4, 0.01, 0.0, 0.0, 0.0, 0.05]))
     assert (msg.header.frame_id, msg.child_frame_id) == ('odom', 'base_link')
     assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (1, 500_000_000)
-    assert cv.yaw_of(msg) == pytest.approx(yaw)
+    assert yaw_of(msg) == pytest.approx(yaw)
     assert (msg.twist.twist.linear.x, msg.twist.twist.angular.z) == (0.4, 0.05)
 
 
 def test_read_joint_state_reorders_by_name_and_rejects_bad_input():
-    msg = cv.joint_state_msg(0, ['b', 'a'], [2.0, 1.0], [20.0, 10.0])
-    theta, omega = cv.read_joint_state(msg, ['a', 'b'])
+    msg = joint_state_msg(0, ['b', 'a'], [2.0, 1.0], [20.0, 10.0])
+    theta, omega = read_joint_state(msg, ['a', 'b'])
     assert theta.tolist() == [1.0, 2.0] and omega.tolist() == [10.0, 20.0]
     with pytest.raises(ValueError, match="no joint 'c'"):
-        cv.read_joint_state(msg, ['a', 'c'])
+        read_joint_state(msg, ['a', 'c'])
     with pytest.raises(ValueError, match='not finite'):
-        cv.read_joint_state(cv.joint_state_msg(0, ['a'], [math.nan], [0.0]), ['a'])
+        read_joint_state(joint_state_msg(0, ['a'], [math.nan], [0.0]), ['a'])
 
 
 def test_contact_labels_follow_the_traction_axes():
-    assert cv.contact_labels(['front'])[:3] == ['front/stance', 'front/F_t', 'front/F_n']
-    assert cv.contact_labels(['fl'], ('x', 'y'))[3:] == ['fl/slip_x', 'fl/slip_y']
+    assert contact_labels(['front'])[:3] == ['front/stance', 'front/F_t', 'front/F_n']
+    assert contact_labels(['fl'], ('x', 'y'))[3:] == ['fl/slip_x', 'fl/slip_y']
 
 
 def test_percentiles_summary():
-    p = cv.Percentiles(size=3)
+    p = Percentiles(size=3)
     for v in (1.0, 2.0, 3.0, 4.0):
         p.add(v)
     assert p.summary(1e3) == {'n': 3, 'p50': 3000.0, 'p99': pytest.approx(3980.0),
                               'max': 4000.0}
-    assert cv.Percentiles().summary()['n'] == 0
+    assert Percentiles().summary()['n'] == 0
 
 
 def test_state_messages_are_refilled_in_place(stepped):
     model, plant, _ = stepped
-    obs = cv.Observer(plant).observe(plant)
+    obs = StateSampler(plant).observe(plant)
     legs = model.legs if model.walking else ()
-    messages = cv.StateMessages(model.joints, legs, model.traction_axes, plant.power_names)
+    messages = StateMessages(model.joints, legs, model.traction_axes, plant.power_names)
     first = messages.fill(obs)
     assert first is messages and first.odom is messages.odom
-    assert cv.stamp_ns(first.joint_states.header.stamp) == obs.ns == cv.stamp_ns(
+    assert stamp_ns(first.joint_states.header.stamp) == obs.ns == stamp_ns(
         first.clock.clock)
     assert list(first.joint_states.name) == list(model.joints)
     assert first.joint_states.effort.tolist() == obs.torque.tolist()
     assert first.odom.pose.pose.orientation.w == obs.pose[3]
     assert first.odom.twist.twist.angular.z == obs.twist[5]
     assert dict(zip((d.label for d in first.energy.layout.dim), first.energy.data)) == dict(
-        zip(cv.energy_labels(plant.power_names), cv.energy_values(obs)))
+        zip(energy_labels(plant.power_names), energy_values(obs)))
     assert (first.foot_contacts is None) == (not model.walking)
-    later = cv.Observation(**{**obs.__dict__, 'ns': obs.ns + 2_000_000})
+    later = Observation(**{**obs.__dict__, 'ns': obs.ns + 2_000_000})
     messages.fill(later)
-    assert cv.stamp_ns(messages.odom.header.stamp) == obs.ns + 2_000_000
+    assert stamp_ns(messages.odom.header.stamp) == obs.ns + 2_000_000

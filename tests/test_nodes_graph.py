@@ -26,8 +26,11 @@ from std_msgs.msg import Float64MultiArray, String  # noqa: E402
 from std_srvs.srv import SetBool, Trigger  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
 
-from quad_bg_sim import conversions as cv  # noqa: E402
+from quad_bg_sim.geometry import rotation  # noqa: E402
+from quad_bg_sim.messages import contact_labels, joint_state_msg, yaw_of  # noqa: E402
 from quad_bg_sim.models import build_model  # noqa: E402
+from quad_gait.protocol import (  # noqa: E402
+    labelled_array, parse_stamp_label, read_labelled, stamp_ns)
 
 pytestmark = [pytest.mark.dds, pytest.mark.slow]
 
@@ -55,7 +58,7 @@ def gait_node(tmp_path, domain, exe='trot', **values):
 
 
 def stamps(messages):
-    return np.array([cv.stamp_ns(m.header.stamp) for _, m in messages])
+    return np.array([stamp_ns(m.header.stamp) for _, m in messages])
 
 
 def wall_rate(messages):
@@ -112,7 +115,7 @@ def test_topics_types_rates_and_odometry(tmp_path):
     # A state every 2 ms of simulation time, none lost on the way, paced by the wall clock.
     for topic in ('joint_states', 'odom'):
         pacing(got[topic], 2_000_000)
-    clock = [cv.stamp_ns(m.clock) for _, m in got['clock']]
+    clock = [stamp_ns(m.clock) for _, m in got['clock']]
     assert (np.diff(clock) == 2_000_000).mean() > 0.99
 
     js = got['joint_states'][-1][1]
@@ -126,7 +129,7 @@ def test_topics_types_rates_and_odometry(tmp_path):
     t = stamps(got['odom']) * 1e-9
     x = np.array([m.pose.pose.position.x for m in odom])
     y = np.array([m.pose.pose.position.y for m in odom])
-    yaw = np.array([cv.yaw_of(m) for m in odom])
+    yaw = np.array([yaw_of(m) for m in odom])
     u = np.array([m.twist.twist.linear.x for m in odom])
     v = np.array([m.twist.twist.linear.y for m in odom])
     w = np.array([m.twist.twist.angular.z for m in odom])
@@ -142,18 +145,18 @@ def test_topics_types_rates_and_odometry(tmp_path):
     period_ns = int(round(1e9 / 500))
 
     def on_grid(stamp_text):
-        return stamp_text is not None and cv.parse_stamp_label(stamp_text) % period_ns == 0
+        return stamp_text is not None and parse_stamp_label(stamp_text) % period_ns == 0
 
     contacts = got['foot_contacts'][-1][1]
-    labels, _, stamp_text = cv.read_labelled(contacts)
-    assert list(labels) == cv.contact_labels(model.legs)
+    labels, _, stamp_text = read_labelled(contacts)
+    assert list(labels) == contact_labels(model.legs)
     assert on_grid(stamp_text)
     assert set(contacts.data[0::5]) <= {0.0, 1.0}
     power = got['motor_power'][-1][1]
-    labels, _, stamp_text = cv.read_labelled(power)
+    labels, _, stamp_text = read_labelled(power)
     assert list(labels) == list(model.joints) and on_grid(stamp_text)
     energy = got['energy'][-1][1]
-    labels, _, stamp_text = cv.read_labelled(energy)
+    labels, _, stamp_text = read_labelled(energy)
     assert on_grid(stamp_text)
     assert labels[-2:] == ('stored_change', 'power_balance_residual')
     assert {f'drive_{j}' for j in model.joints} <= set(labels)
@@ -216,7 +219,7 @@ def test_3d_odometry_is_the_integral_of_its_twist(tmp_path):
     # The state at t = 0 is re-published until the gait node answers it: keep it once.
     first = {}
     for _, m in received:
-        first.setdefault(cv.stamp_ns(m.header.stamp), m)
+        first.setdefault(stamp_ns(m.header.stamp), m)
     odom = [first[k] for k in sorted(first)]
     assert (odom[0].header.frame_id, odom[0].child_frame_id) == ('odom', 'base_link')
     t = np.array(sorted(first)) * 1e-9
@@ -231,7 +234,7 @@ def test_3d_odometry_is_the_integral_of_its_twist(tmp_path):
     # Standing on its suspensions, 0.70 m up, level to a hundredth of a radian.
     assert 0.68 < position[:, 2].min() and position[:, 2].max() < 0.71
     assert np.abs(q[:, 1:3]).max() < 0.005
-    world = np.array([cv.rotation(qk) @ vk for qk, vk in zip(q, linear)])
+    world = np.array([rotation(qk) @ vk for qk, vk in zip(q, linear)])
     integrated = np.sum(0.5 * (world[1:] + world[:-1]) * np.diff(t)[:, None], axis=0)
     travelled = position[-1] - position[0]
     assert travelled[0] > 0.3, 'the trot moves the body forward'
@@ -288,14 +291,14 @@ def test_every_kind_of_bad_command_is_survived_and_warned_once(tmp_path):
     metrics = tmp_path / 'metrics.json'
     probe = Probe(domain, {'joint_states': JointState})
     bad = {
-        'wrong_length': cv.labelled_array(['leg_link1'], [1.0]),
-        'wrong_labels': cv.labelled_array(['knee', 'hip'], [1.0, 2.0]),
+        'wrong_length': labelled_array(['leg_link1'], [1.0]),
+        'wrong_labels': labelled_array(['knee', 'hip'], [1.0, 2.0]),
         'bad_stamp': Float64MultiArray(
-            layout=cv.labelled_array(list(joints) + ['stamp=soon'], [0.0] * 3).layout,
+            layout=labelled_array(list(joints) + ['stamp=soon'], [0.0] * 3).layout,
             data=[1.0, 2.0]),
-        'non_finite': cv.labelled_array(joints, [math.nan, 1.0]),
-        'over_limit': cv.labelled_array(joints, [1e12, -1e12]),
-        'stale': cv.labelled_array(joints, [1.0, 1.0], answers_ns=0),
+        'non_finite': labelled_array(joints, [math.nan, 1.0]),
+        'over_limit': labelled_array(joints, [1e12, -1e12]),
+        'stale': labelled_array(joints, [1.0, 1.0], answers_ns=0),
     }
     try:
         with processes(sim(tmp_path, domain, model='leg', wait_for_commands=False,
@@ -363,8 +366,8 @@ def test_reset_and_pause_services(tmp_path):
     assert resumed.success and resumed.message == 'running'
     # Paused: no state published, the clock stands still; resumed: the next stamp follows on.
     assert len(during) == len(before)
-    last = cv.stamp_ns(before[-1][1].header.stamp)
-    assert cv.stamp_ns(after[len(during)][1].header.stamp) == last + 2_000_000
+    last = stamp_ns(before[-1][1].header.stamp)
+    assert stamp_ns(after[len(during)][1].header.stamp) == last + 2_000_000
     # Reset: back to t = 0 in the start pose of the swing (SF1, SF2 at t = 0), energies zero.
     assert reset.success
     s0 = stamps(post)
@@ -415,10 +418,10 @@ def test_the_gait_node_answers_good_states_only(tmp_path):
     joints = build_model('quad').joints
     probe = Probe(domain, {'motor_currents': Float64MultiArray,
                            'joint_references': JointState})
-    good = cv.joint_state_msg(4_000_000, joints, [0.2] * 8, [0.0] * 8)
-    bad = [cv.joint_state_msg(1, ['leg_link1', 'leg_link2'], [0.0, 0.0], [0.0, 0.0]),
-           cv.joint_state_msg(2, joints, [0.2] * 7, [0.0] * 8),
-           cv.joint_state_msg(3, joints, [math.nan] + [0.2] * 7, [0.0] * 8)]
+    good = joint_state_msg(4_000_000, joints, [0.2] * 8, [0.0] * 8)
+    bad = [joint_state_msg(1, ['leg_link1', 'leg_link2'], [0.0, 0.0], [0.0, 0.0]),
+           joint_state_msg(2, joints, [0.2] * 7, [0.0] * 8),
+           joint_state_msg(3, joints, [math.nan] + [0.2] * 7, [0.0] * 8)]
     try:
         with processes(gait_node(tmp_path, domain, model='quad')) as (g,):
             g.wait_for_log('slot 1', 30)
@@ -439,10 +442,10 @@ def test_the_gait_node_answers_good_states_only(tmp_path):
         probe.close()
     # Only the good state is answered: stamped with it, in its joint order.
     assert len(answers) == 1 and len(references) == 1
-    labels, data, stamp_text = cv.read_labelled(answers[0])
+    labels, data, stamp_text = read_labelled(answers[0])
     assert labels == joints and stamp_text == 'stamp=0.004000000'
     assert np.isfinite(data).all() and np.abs(data).max() > 0
-    assert cv.stamp_ns(references[0].header.stamp) == 4_000_000
+    assert stamp_ns(references[0].header.stamp) == 4_000_000
     assert tuple(references[0].name) == joints and len(references[0].velocity) == 8
     warnings = [line for line in log.splitlines() if '[WARN]' in line]
     assert len(warnings) == 3, warnings

@@ -16,7 +16,7 @@ import pytest
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 import nodes_support  # noqa: E402,F401,I100  (puts the packages on sys.path)
 
-from quad_bg_sim.conversions import leg_points  # noqa: E402,I100
+from quad_bg_sim.geometry import leg_points  # noqa: E402,I100
 from quad_bg_sim.models import build_model  # noqa: E402
 from quad_bg_sim.urdf import urdf_from_model  # noqa: E402
 

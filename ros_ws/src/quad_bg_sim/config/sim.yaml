@@ -52,7 +52,8 @@ sim:
     # s of simulation time to run, then write the files and exit; 0 = until stopped.
     duration: 0.0
     # Files written on shutdown ('' = not written): the run metrics (the JSON object of
-    # `simulate --json`) and the run record (.npz, read by quad_bg_sim.conversions.load_record).
+    # `simulate --json`) and the run record (.npz, read by
+    # quad_bg_sim.analysis.run_record.load_record).
     metrics_file: ''
     record_file: ''
     # s of simulation time kept in the run record (500 samples/s); later samples are dropped.

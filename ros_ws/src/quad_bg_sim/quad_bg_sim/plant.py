@@ -359,15 +359,20 @@ class Plant:
             out[leg] = (-efforts[bt], -efforts[bn], flows[bt], flows[bn])
         return out
 
-    def power_balance_residual(self) -> float:
+    def power_balance_residual(self, powers: np.ndarray | None = None) -> float:
         """
         Relative power-balance residual at the current instant.
 
         |Σ source power − d(stored)/dt − Σ dissipation| / (largest of the three), from every
         element's own port power; zero up to rounding when the junction structure conserves
         power.
+
+        :param powers: the group powers at the current state [W], in the order of
+            ``power_names``, when the caller has them at hand (default: evaluated now).
         """
-        p = self._group_powers(self.solver.t, self.solver.y).tolist()
+        if powers is None:
+            powers = self._group_powers(self.solver.t, self.solver.y)
+        p = powers.tolist()
         source = sum(p[i] for i in self._source_groups)
         dissipated = sum(p[i] for i in self._dissipated_groups)
         storage = p[self._storage_group]

@@ -25,6 +25,7 @@ from .analysis.run_record import RunRecord
 from .bondgraph.integrate import DEFAULT_METHOD
 from .config import config_path
 from .models import build_model, Model
+from .observation import StateSampler
 from .plant import Plant
 
 STEP_LIMITS_FILE = 'step_limits.yaml'
@@ -314,6 +315,7 @@ def run_streamed(config: RunConfig, progress: Callable[[float], None] | None = N
                         'control_period_s': config.control_period, 'method': config.method,
                         'mirrored': config.mirrored, 'gait_description': gait.describe()})
     metrics = MetricsAccumulator()
+    sampler = StateSampler(plant, plant_powers=True)
     kept = 0
 
     def flush(n: int) -> None:
@@ -338,7 +340,7 @@ def run_streamed(config: RunConfig, progress: Callable[[float], None] | None = N
         t = round(k * config.control_period, 9)
         theta, omega = plant.joint_positions(), plant.joint_velocities()
         ref, currents = controller.command(t, theta, omega)
-        chunk.sample(filled, plant, ref, currents, t)
+        chunk.store(filled, sampler.observe(plant), ref, currents, t)
         filled += 1
         if filled == len(chunk.t):
             flush(filled)

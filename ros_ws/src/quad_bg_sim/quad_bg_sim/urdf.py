@@ -12,7 +12,7 @@ has them. Joint axes are −y: a positive angle swings the link forward (+x).
 
 from xml.sax.saxutils import quoteattr
 
-from .conversions import hips_3d, leg_chains
+from .geometry import hips_3d, leg_chains
 from .models import Model
 
 _LINK_RADIUS = 0.02

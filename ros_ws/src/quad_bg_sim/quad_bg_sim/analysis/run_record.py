@@ -10,10 +10,14 @@ electrical energy of each motor drive (``drive_<joint>``), the motors' mechanica
 stored energy's integral (``storage``).
 """
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
+import json
+from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from ..stats import jsonable
 
 # The per-sample arrays of a RunRecord, in field order.
 SAMPLE_FIELDS = ('t', 'theta', 'omega', 'reference', 'currents', 'body', 'stance', 'slip',
@@ -71,22 +75,28 @@ class RunRecord:
             meta={'body_mass_kg': model.parameters.get('M_b'), 'gravity': model.parameters.get(
                 'g', 9.81), 'parameters': dict(model.parameters), 'tables': list(model.tables)})
 
-    def sample(self, k: int, plant, reference: np.ndarray, currents: np.ndarray,
-               t: float | None = None) -> None:
-        """Store the plant's state as sample ``k`` (at ``t``, default the plant's time)."""
-        self.t[k] = plant.t if t is None else t
-        self.theta[k] = plant.joint_positions()
-        self.omega[k] = plant.joint_velocities()
+    def store(self, k: int, obs, reference: np.ndarray, currents: np.ndarray,
+              t: float | None = None) -> None:
+        """
+        Store an observation as sample ``k``.
+
+        :param obs: the plant's state, an :class:`~quad_bg_sim.observation.Observation`.
+        :param reference: the joints' reference angles, rad.
+        :param currents: the motor currents applied from this sample on, A.
+        :param t: the sample's time, s (default the observation's stamp).
+        """
+        self.t[k] = obs.ns * 1e-9 if t is None else t
+        self.theta[k] = obs.theta
+        self.omega[k] = obs.omega
         self.reference[k] = reference
         self.currents[k] = currents
-        self.energies[k] = plant.energies
-        self.stored[k] = plant.stored_energy() - plant.initial_energy
-        self.residual[k] = plant.power_balance_residual()
+        self.energies[k] = obs.energies
+        self.stored[k] = obs.stored_change
+        self.residual[k] = obs.residual
         if self.walking:
-            self.body[k] = plant.body_state()
-            self.stance[k] = [plant.contacts[leg].stance for leg in self.legs]
-            traction = plant.traction()
-            self.slip[k] = [np.hypot(traction[leg][2], traction[leg][3]) for leg in self.legs]
+            self.body[k] = obs.body
+            self.stance[k] = obs.stance
+            self.slip[k] = np.hypot(obs.traction[2], obs.traction[3])
 
     def part(self, start: int, stop: int) -> 'RunRecord':
         """Return samples ``start:stop`` as a record of their own (copies; meta shared)."""
@@ -112,3 +122,33 @@ class RunRecord:
     def energy(self, group: str) -> np.ndarray:
         """Cumulative energy [J] of one group over the samples."""
         return self.energies[:, self.power_names.index(group)]
+
+
+def save_record(record: RunRecord, path: str | Path) -> Path:
+    """Write a record to an ``.npz`` file (arrays, and the rest as JSON)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    header = {f.name: getattr(record, f.name) for f in fields(record)
+              if f.name not in SAMPLE_FIELDS}
+    arrays = {name: getattr(record, name) for name in SAMPLE_FIELDS}
+    with open(path, 'wb') as stream:
+        np.savez_compressed(stream, header=np.array(json.dumps(header, default=jsonable)),
+                            **arrays)
+    return path
+
+
+def load_record(path: str | Path) -> RunRecord:
+    """
+    Read a record written by :func:`save_record`.
+
+    :raises ValueError: the file is not such a record.
+    """
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            header = json.loads(str(data['header']))
+            arrays = {name: data[name] for name in SAMPLE_FIELDS}
+    except (OSError, KeyError, ValueError) as exc:
+        raise ValueError(f'{path}: not a run record: {exc}') from None
+    for key in ('joints', 'legs', 'power_names'):
+        header[key] = tuple(header[key])
+    return RunRecord(**header, **arrays)

@@ -420,8 +420,8 @@ def _stop_all(children: list[Child]) -> dict[str, int]:
 
 
 def _plots(record_file: Path, out: Path) -> dict[str, str]:
-    from ..conversions import load_record
     from ..analysis.plots import plot_body_x, plot_joint_angles, plot_paths
+    from ..analysis.run_record import load_record
     if not record_file.exists():
         return {}
     record = load_record(record_file)

@@ -50,7 +50,7 @@ Published topics (relative names; rate = ``publish_rate``, 500 Hz by default, un
 
 Labelled arrays: ``layout.dim[i].label`` names ``data[i]`` (size 1, stride 1), and a last,
 empty dimension labelled ``stamp=<sec>.<nanosec>`` names the state they belong to (they have no
-header); see quad_bg_sim/conversions.py.
+header); see quad_gait/protocol.py.
 
 Subscribed: ``motor_currents`` (std_msgs/Float64MultiArray, A, joint order; labels = joints or
 none; an optional last dimension labelled ``stamp=<sec>.<nanosec>`` names the joint_states
@@ -61,7 +61,7 @@ initial pose, the run record restarts) and ``pause`` (std_srvs/SetBool: true pau
 and all publishing, false resumes).
 
 Commands are held zero-order; the rules for bad ones (rejected or clamped, a throttled one-line
-warning per kind) and the watchdog are quad_bg_sim.conversions.CommandGate's. An integrator
+warning per kind) and the watchdog are quad_bg_sim.command_gate.CommandGate's. An integrator
 failure resets to the initial state with an error (three in a row, each within 1 s of the
 reset: the run ends, or without ``duration`` the node pauses). On shutdown (SIGINT, SIGTERM or
 the end of ``duration``) the node writes ``metrics_file`` (the ``simulate --json`` object plus
@@ -100,17 +100,22 @@ from quad_gait.gaits import load_gaits
 from quad_gait.node_support import (declare_parameters, ExecutorThread, fail, init_ros,
                                     node_defaults, ParameterSpec, PumpedCallbackGroup,
                                     TopicPump)
+from quad_gait.protocol import ns_of_time, read_labelled, stamp_ns
 
-from .. import conversions as cv
 from ..analysis.metrics import compute_metrics
-from ..analysis.run_record import RunRecord
+from ..analysis.run_record import RunRecord, save_record
 from ..bondgraph.integrate import METHODS
 from ..cli.common import check_writable, parse_assignments, USER_ERRORS
+from ..command_gate import CommandGate, Throttle
 from ..config import config_path
+from ..geometry import hip_height
+from ..messages import description_msg, MarkerBuilder, StateMessages
 from ..models import build_model, MODELS
+from ..observation import advance, Observation, StateSampler
 from ..plant import Plant
 from ..runner import (accuracy_warning, check_steps, control_period_problem, DEFAULT_GAIT,
                       resolve_gait)
+from ..stats import Percentiles
 from ..urdf import urdf_from_model
 
 DEFAULTS_FILE = 'sim.yaml'
@@ -219,7 +224,7 @@ class SimSettings:
     @property
     def period_ns(self) -> int:
         """Publish period in ns of simulation time."""
-        return cv.ns_of_time(self.substeps * self.physics_step)
+        return ns_of_time(self.substeps * self.physics_step)
 
     @property
     def lockstep(self) -> bool:
@@ -344,16 +349,16 @@ class SimNode(Node):
                                f' Hz, {s.substeps} physics step(s) of {s.physics_step:g} s per '
                                'period, ' + ('lockstep' if s.lockstep else
                                              f'real-time factor {s.real_time_factor:g}'))
-        self.observer = cv.Observer(self.plant)
-        self.gate = cv.CommandGate(model.joints, s.current_limit, s.watchdog_timeout,
-                                   s.command_max_age,
-                                   LOCKSTEP_WALL_TIMEOUT if s.lockstep else None)
-        self.throttle = cv.Throttle(WARN_PERIOD)
+        self.observer = StateSampler(self.plant)
+        self.gate = CommandGate(model.joints, s.current_limit, s.watchdog_timeout,
+                                s.command_max_age,
+                                LOCKSTEP_WALL_TIMEOUT if s.lockstep else None)
+        self.throttle = Throttle(WARN_PERIOD)
         # The planar models have no height: draw them standing on their deepest foot.
-        lift = 0.0 if model.spatial else cv.hip_height(model, self.initial_angles)
-        self.markers = cv.MarkerBuilder(model, lift)
-        self.messages = cv.StateMessages(model.joints, self.observer.legs,
-                                         self.observer.traction_axes, self.plant.power_names)
+        lift = 0.0 if model.spatial else hip_height(model, self.initial_angles)
+        self.markers = MarkerBuilder(model, lift)
+        self.messages = StateMessages(model.joints, self.observer.legs,
+                                      self.observer.traction_axes, self.plant.power_names)
 
         # STATE_HISTORY_S of history: a reliable subscriber (the recorder) that falls behind
         # by up to that much still gets every state; a reliable keep-last writer overwrites
@@ -393,7 +398,7 @@ class SimNode(Node):
         self.pump = TopicPump(self, subscriptions, admit={subscriptions[0]: self._admit_command})
         self.create_service(Trigger, 'reset', self._on_reset)
         self.create_service(SetBool, 'pause', self._on_pause)
-        self.pub_description.publish(cv.description_msg(urdf_from_model(model)))
+        self.pub_description.publish(description_msg(urdf_from_model(model)))
         self.pub_info.publish(String(data=json.dumps({
             'model': model.name, 'tables': list(model.tables),
             'parameters': dict(model.parameters), 'physics_step_s': s.physics_step,
@@ -419,10 +424,10 @@ class SimNode(Node):
             'ticks': 0, 'overruns': 0, 'late_commands': 0, 'resets': 0,
             'integrator_failures': 0, 'record_truncated': False,
         }
-        self.wake_error = cv.Percentiles()
-        self.round_trip = cv.Percentiles()
-        self.command_to_state = cv.Percentiles()
-        self.tick_time = cv.Percentiles()
+        self.wake_error = Percentiles()
+        self.round_trip = Percentiles()
+        self.command_to_state = Percentiles()
+        self.tick_time = Percentiles()
         self._last_arrival = -math.inf
         self._failures_in_a_row = 0
         self._tick_estimate = 1e-3 / self.settings.publish_rate
@@ -446,7 +451,7 @@ class SimNode(Node):
         self._run_start: float | None = None
         self._run_wall0 = 0.0
 
-    def _store(self, obs: cv.Observation, currents: np.ndarray) -> None:
+    def _store(self, obs: Observation, currents: np.ndarray) -> None:
         if not self.recording:
             return
         k = self.samples
@@ -464,7 +469,7 @@ class SimNode(Node):
             # Before any reference arrives, the record holds the measured angles (error 0).
             reference = self._latest_reference if self._latest_reference is not None \
                 else obs.theta
-        cv.store_sample(self.record, k, obs, reference, currents)
+        self.record.store(k, obs, reference, currents)
         self.samples = k + 1
 
     def run_record(self) -> RunRecord:
@@ -499,7 +504,7 @@ class SimNode(Node):
 
     def _on_command(self, msg: Float64MultiArray) -> None:
         wall = time.monotonic()
-        labels, data, stamp_text = cv.read_labelled(msg)
+        labels, data, stamp_text = read_labelled(msg)
         verdict = self.gate.offer(labels, data, stamp_text, wall)
         if verdict.problem:
             self._warn(verdict.problem, verdict.message)
@@ -514,7 +519,7 @@ class SimNode(Node):
             self._warn('reference', 'joint_references: names or positions do not match the '
                        f'joints {list(self.model.joints)}: ignored')
             return
-        ns = cv.stamp_ns(msg.header.stamp)
+        ns = stamp_ns(msg.header.stamp)
         self._latest_reference = np.array(msg.position)
         self._references[ns] = self._latest_reference
         while len(self._references) > 64:
@@ -564,7 +569,7 @@ class SimNode(Node):
         finally:
             self.stop_event.set()
 
-    def _publish(self) -> cv.Observation:
+    def _publish(self) -> Observation:
         obs = self.observer.observe(self.plant)
         if not obs.is_finite():
             raise FloatingPointError('a quantity of the new state is not finite')
@@ -654,7 +659,7 @@ class SimNode(Node):
     def _loop(self) -> None:
         s = self.settings
         period_ns = s.period_ns
-        duration_ns = cv.ns_of_time(s.duration) if s.duration > 0 else None
+        duration_ns = ns_of_time(s.duration) if s.duration > 0 else None
         self._paused = False
         self._pause_start = 0.0
         self._waiting = self._waits()
@@ -795,7 +800,7 @@ class SimNode(Node):
         arrival = self.gate.arrival_wall
         self._store(self._obs, currents)
         self.plant.set_currents(currents)
-        failure = cv.advance(self.plant, self.settings.substeps)
+        failure = advance(self.plant, self.settings.substeps)
         if failure is None:
             try:
                 self._publish()
@@ -867,7 +872,7 @@ class SimNode(Node):
         s = self.settings
         record = self.run_record()
         if s.record_file:
-            cv.save_record(record, s.record_file)
+            save_record(record, s.record_file)
             self.get_logger().info(f'run record written to {s.record_file}')
         if s.metrics_file:
             metrics = compute_metrics(record) if self.samples > 1 else {
