@@ -8,6 +8,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>quad_bg_sim</exec_depend>
+  <exec_depend>quad_gait</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>

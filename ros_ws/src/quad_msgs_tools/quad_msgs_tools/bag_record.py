@@ -7,7 +7,8 @@ Topics read (relative names under an optional namespace; see quad_bg_sim/nodes/s
 ``joint_states`` (the samples: stamp = simulation time), ``joint_references`` and
 ``motor_currents`` (matched to the state they answer by stamp), ``odom`` (by stamp),
 ``foot_contacts`` and ``energy`` (labelled arrays whose last dimension names their state's
-stamp; without one, the state logged just before them), and the transient-local
+stamp, read by quad_gait.protocol; without one, the state logged just before them; with one
+that does not parse as ``stamp=<sec>.<nanosec, 9 digits>``, none), and the transient-local
 ``sim_info`` / ``gait_info`` JSON strings (model, gait, parameters) when the bag has them. A
 state published more than once (the simulator repeats its first state while it waits for the
 gait node) counts once, its last copy. Messages are decoded with mcap_ros2 from the schema
@@ -25,33 +26,27 @@ from mcap_ros2.decoder import DecoderFactory
 import numpy as np
 
 from quad_bg_sim.analysis.run_record import RunRecord
+from quad_gait.protocol import parse_stamp_label, read_labelled, stamp_ns
 from quad_msgs_tools.errors import BagError
 from quad_msgs_tools.reader import BagReader
 
-STAMP_PREFIX = 'stamp='
+# The stamp of an array whose stamp label does not parse: it names no state (never matched).
+_UNREADABLE = -1
 
 
 class RunDataError(BagError):
     """A bag that lacks what a run record needs (one line, naming the bag and the topic)."""
 
 
-def _ns(stamp: Any) -> int:
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
-
-
-def _stamp_label_ns(label: str) -> int | None:
-    if not label.startswith(STAMP_PREFIX):
-        return None
-    sec, _, nsec = label[len(STAMP_PREFIX):].partition('.')
-    return int(sec) * 1_000_000_000 + int(nsec)
-
-
 def _labelled(msg: Any) -> tuple[list[str], list[float], int | None]:
-    labels = [d.label for d in msg.layout.dim]
+    labels, data, stamp_text = read_labelled(msg)
     stamp = None
-    if labels and labels[-1].startswith(STAMP_PREFIX):
-        stamp = _stamp_label_ns(labels.pop())
-    return labels, list(msg.data), stamp
+    if stamp_text is not None:
+        try:
+            stamp = parse_stamp_label(stamp_text)
+        except ValueError:
+            stamp = _UNREADABLE
+    return list(labels), data.tolist(), stamp
 
 
 def _decoders(reader: BagReader) -> dict[str, Any]:
@@ -92,13 +87,14 @@ def record_from_bag(path: str | Path, namespace: str = '') -> RunRecord:
     by_topic: dict[str, list[tuple[int, Any]]] = {t: [] for t in wanted}
     for m in reader.messages(wanted):
         by_topic[m.topic].append((m.log_time, decode[m.type_name](m.data)))
-    latest = {_ns(msg.header.stamp): (log, msg) for log, msg in by_topic[topics['joint_states']]}
+    latest = {stamp_ns(msg.header.stamp): (log, msg)
+              for log, msg in by_topic[topics['joint_states']]}
     states = [latest[stamp] for stamp in sorted(latest)]
     if not states or not states[0][1].name:
         raise RunDataError(f'{path}: joint_states has no messages with joint names')
     joints = tuple(states[0][1].name)
     info = _info(by_topic, topics)
-    t = np.array([_ns(s.header.stamp) for _, s in states], dtype=np.int64)
+    t = np.array([stamp_ns(s.header.stamp) for _, s in states], dtype=np.int64)
     n = len(states)
     index_of = {int(v): i for i, v in enumerate(t)}
 
@@ -116,12 +112,12 @@ def record_from_bag(path: str | Path, namespace: str = '') -> RunRecord:
     theta = np.array([list(s.position) for _, s in states])
     omega = np.array([list(s.velocity) for _, s in states])
     reference = by_stamp(topics['joint_references'],
-                         lambda m: (_ns(m.header.stamp), list(m.position)))
+                         lambda m: (stamp_ns(m.header.stamp), list(m.position)))
     currents = by_stamp(topics['motor_currents'], _command_row)
     body = np.zeros((n, 6))
     if topics['odom']:
         for _, msg in by_topic[topics['odom']]:
-            i = index_of.get(_ns(msg.header.stamp))
+            i = index_of.get(stamp_ns(msg.header.stamp))
             if i is not None:
                 p, tw = msg.pose.pose, msg.twist.twist
                 body[i] = [p.position.x, p.position.y, _yaw(p.orientation), tw.linear.x,

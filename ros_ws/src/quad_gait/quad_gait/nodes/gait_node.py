@@ -39,6 +39,7 @@ from quad_gait.gaits import Gait, load_gaits
 from quad_gait.node_support import (declare_parameters, ExecutorThread, fail, init_ros,
                                     node_defaults, ParameterSpec, PumpedCallbackGroup,
                                     TopicPump)
+from quad_gait.protocol import labelled_array, labelled_layout_dims, stamp_ns
 from quad_gait.servo import JointServo, load_servo, ServoGains
 
 DEFAULTS_FILE = 'gait_node.yaml'
@@ -229,7 +230,7 @@ class GaitNode(Node):
                                         'simulator running another model?): not answered')
                 self._warn('joints', self._refused[names])
                 return
-            self._dims = [MultiArrayDimension(label=n, size=1, stride=1) for n in names]
+            self._dims = labelled_layout_dims(names)
         n = len(names)
         if len(msg.position) != n or len(msg.velocity) != n:
             self._warn('length', f'joint_states: {n} names but {len(msg.position)} positions '
@@ -244,11 +245,7 @@ class GaitNode(Node):
         stamp = msg.header.stamp
         t = stamp.sec + stamp.nanosec * 1e-9
         ref, rate, currents = c.command(t, theta, omega)
-        out = Float64MultiArray()
-        out.layout.dim = self._dims + [MultiArrayDimension(
-            label=f'stamp={stamp.sec}.{stamp.nanosec:09d}', size=0, stride=0)]
-        out.data = currents.tolist()
-        self._currents.publish(out)
+        self._currents.publish(labelled_array(self._dims, currents, answers_ns=stamp_ns(stamp)))
         refs = JointState()
         refs.header.stamp = stamp
         refs.name = msg.name
