@@ -10,7 +10,7 @@ at most ``WARMUP_S``, at least until the run record is full: imports, code cache
 history, the record and the bounded windows filling),
 RSS at the end, the growth between (medians of a few samples at each end) and the slope of a
 line fitted after the warm-up (MB per minute); and the states lost: what the simulator reports
-published against what the recorder's report says the bag holds (quad_bg_sim.nodes.bringup's
+published against what the recorder's report says the bag holds (quad_bg_sim.cli.bringup's
 comparison, per state topic, with the gaps). Targets: growth < 5 MB per process, no state
 lost. The bag is deleted afterwards (about 4 GB per 30 min); its report is kept in the results.
 """

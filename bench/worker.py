@@ -5,14 +5,14 @@ Measured child process: the offline runner's loop with the time inside ``Plant.s
 ``import_s`` (the project's modules), ``setup_s`` (model, equations, generated code, plant),
 ``loop_s`` (the whole control loop, as ``RunRecord.meta['wall_s']``), ``step_s`` (inside
 ``Plant.step`` alone), ``control_s`` (the controller: gait schedule and servo), ``record_s``
-(``RunRecord.sample``), the work counters, and ``kernel``: ``'c'`` when the plant has the
-model's C kernel, ``'python'`` when it runs the generated Python programs (``--python`` forces
-them, as ``Plant(native=False)``; so do ``QUAD_BG_SIM_NATIVE=0`` and a kernel that could not be
-built); ``native_solver`` says whether the integrator itself steps in C (the Rosenbrock methods;
-the reference methods are scipy's). The loop is quad_bg_sim.runner.run's, line for line, so
-``loop_s`` is comparable with ``simulate``'s ``wall_s``; it exists for what the runner has no
-hook for: the time of each part, a constant-reference "gait" (quad3d) and the trajectory file
-the accuracy suite compares.
+(``StateSampler.observe`` and ``RunRecord.store``), the work counters, and ``kernel``: ``'c'`` when
+the plant has the model's C kernel, ``'python'`` when it runs the generated Python programs
+(``--python`` forces them, as ``Plant(native=False)``; so do ``QUAD_BG_SIM_NATIVE=0`` and a kernel
+that could not be built); ``native_solver`` says whether the integrator itself steps in C (the
+Rosenbrock methods; the reference methods are scipy's). The loop is quad_bg_sim.runner.run's, line
+for line, so ``loop_s`` is comparable with ``simulate``'s ``wall_s``; it exists for what the runner
+has no hook for: the time of each part, a constant-reference "gait" (quad3d) and the trajectory
+file the accuracy suite compares.
 
 ``--gait stand`` holds every joint at a constant reference (``--angle``, 0.1047 rad: the
 standing pose of test_spatial.py) instead of running a gait schedule. ``--save FILE.npz`` keeps

@@ -96,7 +96,7 @@ def test_bringup_records_a_bag_when_the_recorder_is_installed(tmp_path):
                      '--out', str(tmp_path / 'out'))
     assert result.returncode == 0, result.stderr[-3000:]
     metrics = json.loads(result.stdout)
-    from quad_bg_sim.nodes.bringup import find_executable
+    from quad_bg_sim.cli.bringup import find_executable
     if find_executable('quad_msgs_tools', 'record', executable('quad_bg_sim', 'bringup')[-1]):
         assert metrics['files']['bag'] == str(bag)
         assert (bag / 'metadata.yaml').is_file()

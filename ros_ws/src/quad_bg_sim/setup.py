@@ -30,7 +30,7 @@ setup(
             'equations = quad_bg_sim.cli.equations:main',
             'simulate = quad_bg_sim.cli.simulate:main',
             'sim = quad_bg_sim.nodes.sim_node:main',
-            'bringup = quad_bg_sim.nodes.bringup:main',
+            'bringup = quad_bg_sim.cli.bringup:main',
         ],
     },
 )
