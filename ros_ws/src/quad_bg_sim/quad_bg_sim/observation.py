@@ -58,10 +58,10 @@ class StateSampler:
     at hand): at 1 kHz that saves a tenth of the period.
 
     :param plant: the plant observed (its model fixes the joints, legs and power groups).
-    :param plant_powers: take the residual from the plant's own evaluation of the group powers
-        (its C kernel's sums where it has one), as the offline runner's record does, rather
-        than from the powers computed here, as the sim node's topics do. The two agree to
-        rounding, not bit for bit.
+    :param plant_powers: take the group powers (drive powers, residual) from the plant's own
+        evaluation of them (its C kernel's sums where it has one), as the offline runner's
+        record does, rather than from the bond values at hand, as the sim node's topics do.
+        The two agree to rounding, not bit for bit.
     """
 
     def __init__(self, plant, plant_powers: bool = False) -> None:
@@ -83,22 +83,25 @@ class StateSampler:
     def observe(self, plant) -> Observation:
         """Observe the plant's current state."""
         efforts, flows = plant.bond_values()
-        with np.errstate(over='ignore', invalid='ignore'):
-            # A diverging state shows as non-finite values (Observation.is_finite), not warnings.
-            powers = plant.derived.power_matrix @ (efforts * flows)
+        if self.plant_powers:
+            powers = np.array(list(plant.powers().values()))
+        else:
+            with np.errstate(over='ignore', invalid='ignore'):
+                # A diverging state shows as non-finite values (Observation.is_finite), not
+                # warnings.
+                powers = plant.derived.power_matrix @ (efforts * flows)
         traction = np.zeros((4, len(self.legs)))
         if self.walking:
             b = self._traction_bonds
             # The resistor's effort opposes the slip; the force on the foot is its negative.
             traction[0], traction[1] = -efforts[b[:, 0]], -efforts[b[:, 1]]
             traction[2], traction[3] = flows[b[:, 0]], flows[b[:, 1]]
-        residual = plant.power_balance_residual(None if self.plant_powers else powers)
         return Observation(
             ns=ns_of_time(plant.t), theta=plant.joint_positions(),
             omega=plant.joint_velocities(), torque=efforts[self._torque_bonds],
             drive_power=powers[self._drive], energies=plant.energies.copy(),
             stored_change=plant.stored_energy() - plant.initial_energy,
-            residual=residual, body=plant.body_state(),
+            residual=plant.power_balance_residual(powers), body=plant.body_state(),
             pose=plant.pose(), twist=plant.twist(),
             stance=np.array([plant.contacts[leg].stance for leg in self.legs], dtype=bool),
             traction=traction)
