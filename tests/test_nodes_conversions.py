@@ -295,6 +295,20 @@ def test_stored_sample_is_the_runner_sample(stepped):
     assert ours.t[0] == pytest.approx(theirs.t[0], abs=1e-12)
 
 
+def test_the_runner_sampler_stores_the_plant_own_numbers_bit_for_bit(stepped):
+    # plant_powers: the offline runner's record, every number as the plant's accessors give it.
+    model, plant, controller = stepped
+    ref, currents = controller.command(plant.t, plant.joint_positions(),
+                                       plant.joint_velocities())
+    ours = RunRecord.empty(model, 'g', 1, plant.power_names)
+    theirs = RunRecord.empty(model, 'g', 1, plant.power_names)
+    ours.store(0, StateSampler(plant, plant_powers=True).observe(plant), ref, currents, plant.t)
+    _plant_sample(theirs, 0, plant, ref, currents)
+    for name in ('t', 'theta', 'omega', 'reference', 'currents', 'body', 'stance', 'slip',
+                 'energies', 'stored', 'residual'):
+        assert getattr(ours, name).tobytes() == getattr(theirs, name).tobytes(), name
+
+
 def test_observation_matches_the_plant(stepped):
     model, plant, _ = stepped
     obs = StateSampler(plant).observe(plant)
