@@ -5,14 +5,14 @@ Measured child process: the offline runner's loop with the time inside ``Plant.s
 ``import_s`` (the project's modules), ``setup_s`` (model, equations, generated code, plant),
 ``loop_s`` (the whole control loop, as ``RunRecord.meta['wall_s']``), ``step_s`` (inside
 ``Plant.step`` alone), ``control_s`` (the controller: gait schedule and servo), ``record_s``
-(``RunRecord.sample``), the work counters, and ``kernel``: ``'c'`` when the plant has the
-model's C kernel, ``'python'`` when it runs the generated Python programs (``--python`` forces
-them, as ``Plant(native=False)``; so do ``QUAD_BG_SIM_NATIVE=0`` and a kernel that could not be
-built); ``native_solver`` says whether the integrator itself steps in C (the Rosenbrock methods;
-the reference methods are scipy's). The loop is quad_bg_sim.runner.run's, line for line, so
-``loop_s`` is comparable with ``simulate``'s ``wall_s``; it exists for what the runner has no
-hook for: the time of each part, a constant-reference "gait" (quad3d) and the trajectory file
-the accuracy suite compares.
+(``StateSampler.observe`` and ``RunRecord.store``), the work counters, and ``kernel``: ``'c'`` when
+the plant has the model's C kernel, ``'python'`` when it runs the generated Python programs
+(``--python`` forces them, as ``Plant(native=False)``; so do ``QUAD_BG_SIM_NATIVE=0`` and a kernel
+that could not be built); ``native_solver`` says whether the integrator itself steps in C (the
+Rosenbrock methods; the reference methods are scipy's). The loop is quad_bg_sim.runner.run's, line
+for line, so ``loop_s`` is comparable with ``simulate``'s ``wall_s``; it exists for what the runner
+has no hook for: the time of each part, a constant-reference "gait" (quad3d) and the trajectory
+file the accuracy suite compares.
 
 ``--gait stand`` holds every joint at a constant reference (``--angle``, 0.1047 rad: the
 standing pose of test_spatial.py) instead of running a gait schedule. ``--save FILE.npz`` keeps
@@ -88,9 +88,10 @@ class Session:
         from quad_gait.controller import GaitController, servo_builder
         from quad_gait.gaits import resolve_gait
         from quad_gait.servo import load_servo
+        from quad_bg_sim.analysis.run_record import RunRecord
         from quad_bg_sim.models import build_model
+        from quad_bg_sim.observation import StateSampler
         from quad_bg_sim.plant import Plant
-        from quad_bg_sim.record import RunRecord
         self.t_import = time.perf_counter()
         from quad_bg_sim.cli.common import parse_assignments
         self.args = args
@@ -114,6 +115,7 @@ class Session:
         self.plant = Plant(model, step=args.step, method=args.method, initial_angles=start,
                            solver_options=options, native=not args.python)
         self.model, self.controller = model, controller
+        self.sampler = StateSampler(self.plant, plant_powers=True)
         self.n_sub = int(round(args.control_period / args.step))
         self.n_control = int(round(args.duration / args.control_period))
         self.record = RunRecord.empty(model, self.gait_name if model.walking else None,
@@ -154,7 +156,7 @@ class Session:
                         record.body[k] = plant.body_state()
                         record.stance[k] = [c.stance for c in plant.contacts.values()]
                 else:
-                    record.sample(k, plant, ref, currents, t)
+                    record.store(k, self.sampler.observe(plant), ref, currents, t)
                 r1 = clock()
                 control_s += r0 - c0
                 record_s += r1 - r0

@@ -49,8 +49,8 @@ def modules(package: str) -> list[Path]:
     return sorted((SRC / package / package).rglob('*.py'))
 
 
-def imports(path: Path) -> set[str]:
-    """Top-level names of every module the file imports (module level or inside functions)."""
+def imported_names(path: Path) -> set[str]:
+    """Top-level names of the modules a file imports, at module level or inside functions."""
     names = set()
     for node in ast.walk(ast.parse(path.read_text(), str(path))):
         if isinstance(node, ast.Import):
@@ -71,21 +71,21 @@ def relative(package: str, path: Path) -> str:
 
 @pytest.mark.parametrize('package', PACKAGES)
 def test_dependencies_run_one_way(package):
-    wrong = {relative(package, p): sorted((imports(p) & set(PACKAGES)) - ALLOWED[package])
+    wrong = {relative(package, p): sorted((imported_names(p) & set(PACKAGES)) - ALLOWED[package])
              for p in modules(package)}
     assert not {k: v for k, v in wrong.items() if v}
 
 
 @pytest.mark.parametrize('package', PACKAGES)
 def test_only_the_ros_adapters_import_rclpy(package):
-    users = {relative(package, p) for p in modules(package) if 'rclpy' in imports(p)}
+    users = {relative(package, p) for p in modules(package) if 'rclpy' in imported_names(p)}
     assert users <= ROS_ADAPTERS[package]
 
 
 @pytest.mark.parametrize('package', PACKAGES)
 def test_one_module_builds_messages(package):
     users = {relative(package, p) for p in modules(package)
-             if any(is_message_package(n) for n in imports(p))}
+             if any(is_message_package(n) for n in imported_names(p))}
     assert users - ROS_ADAPTERS[package] <= MESSAGE_BUILDERS[package]
 
 
@@ -95,7 +95,7 @@ def test_package_xml_declares_what_the_modules_import(package):
     declared = {e.text.strip() for e in tree.getroot() if e.tag in ('exec_depend', 'depend')}
     used = set()
     for path in modules(package):
-        for name in imports(path) - set(sys.stdlib_module_names) - {package} - PIP_ONLY:
+        for name in imported_names(path) - set(sys.stdlib_module_names) - {package} - PIP_ONLY:
             used.add(PYTHON_KEYS.get(name, name))
     assert declared == used, f'declared only: {sorted(declared - used)}, ' \
                              f'imported only: {sorted(used - declared)}'

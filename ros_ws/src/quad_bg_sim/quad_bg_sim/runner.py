@@ -21,11 +21,12 @@ from quad_gait.config import config_path
 from quad_gait.controller import GaitController, servo_builder
 from quad_gait.gaits import resolve_gait
 
+from .analysis.metrics import MetricsAccumulator
+from .analysis.run_record import RunRecord
 from .bondgraph.integrate import DEFAULT_METHOD
-from .metrics import MetricsAccumulator
 from .models import build_model
+from .observation import StateSampler
 from .plant import Plant
-from .record import RunRecord
 
 STEP_LIMITS_FILE = 'step_limits.yaml'
 # Samples the runner holds before it hands them to the metrics (and to the kept record).
@@ -277,6 +278,7 @@ def run_streamed(config: RunConfig, progress: Callable[[float], None] | None = N
                         'control_period_s': config.control_period, 'method': config.method,
                         'mirrored': config.mirrored, 'gait_description': gait.describe()})
     metrics = MetricsAccumulator()
+    sampler = StateSampler(plant, plant_powers=True)
     kept = 0
 
     def flush(n: int) -> None:
@@ -301,7 +303,7 @@ def run_streamed(config: RunConfig, progress: Callable[[float], None] | None = N
         t = round(k * config.control_period, 9)
         theta, omega = plant.joint_positions(), plant.joint_velocities()
         ref, _, currents = controller.command(t, theta, omega)
-        chunk.sample(filled, plant, ref, currents, t)
+        chunk.store(filled, sampler.observe(plant), ref, currents, t)
         filled += 1
         if filled == len(chunk.t):
             flush(filled)

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from quad_bg_sim import runner
-from quad_bg_sim.metrics import compute_metrics
+from quad_bg_sim.analysis.metrics import compute_metrics
+from quad_bg_sim.analysis.run_record import SAMPLE_FIELDS
 from quad_bg_sim.models import build_model, MODELS
-from quad_bg_sim.record import SAMPLE_FIELDS
 from quad_bg_sim.runner import (accuracy_warning, check_record_fits, check_steps,
                                 control_period_problem, run, run_streamed, RunConfig,
                                 step_limits)
