@@ -41,8 +41,11 @@ PYTHON_KEYS = {
     'yaml': 'python3-yaml', 'matplotlib': 'python3-matplotlib',
     'zstandard': 'python3-zstandard', 'lz4': 'python3-lz4',
 }
+# The engine's modules (sympy, scipy, the compiled kernels).
+ENGINE = ('quad_bg_sim.bondgraph', 'quad_bg_sim.models', 'quad_bg_sim.plant',
+          'quad_bg_sim.runner')
 # From requirements.txt only (no rosdep key): named in a package.xml comment.
-PIP_ONLY = {'mcap'}
+PIP_ONLY = {'mcap', 'mcap_ros2'}
 
 
 def modules(package: str) -> list[Path]:
@@ -109,18 +112,24 @@ def _loaded_by(statement: str) -> set[str]:
     return set(result.stdout.split())
 
 
-def test_bag_tools_load_nothing_of_the_engine():
+def test_bag_tools_load_nothing_of_the_simulator():
     loaded = _loaded_by('import quad_msgs_tools.cli.record, quad_msgs_tools.cli.repair, '
-                        'quad_msgs_tools.cli.play, quad_msgs_tools.cli.info, '
-                        'quad_msgs_tools.cli.compare')
+                        'quad_msgs_tools.cli.play, quad_msgs_tools.cli.info')
     assert not {m for m in loaded if m.split('.')[0] in ('quad_bg_sim', 'sympy', 'scipy')}
+
+
+def test_compare_loads_the_engine_only_for_offline_runs():
+    loaded = _loaded_by('import quad_msgs_tools.cli.compare')
+    assert not {m for m in loaded if m.split('.')[0] in ('sympy', 'scipy')
+                or m.startswith(ENGINE)}
+    assert 'quad_bg_sim.analysis.metrics' in loaded
 
 
 def test_run_analysis_loads_no_engine():
     loaded = _loaded_by('import quad_bg_sim.analysis.run_record, quad_bg_sim.analysis.metrics, '
                         'quad_bg_sim.analysis.plots')
     assert not {m for m in loaded if m.split('.')[0] in ('sympy', 'scipy', 'rclpy')
-                or m.startswith(('quad_bg_sim.bondgraph', 'quad_bg_sim.models'))}
+                or m.startswith(ENGINE)}
 
 
 def test_the_gait_core_loads_no_ros():

@@ -10,14 +10,14 @@
   <exec_depend>quad_bg_sim</exec_depend>
   <exec_depend>quad_gait</exec_depend>
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
-  <!-- mcap (PyPI), zstandard and lz4 come from requirements.txt -->
+  <!-- mcap and mcap-ros2-support (PyPI only) come from requirements.txt, like the pinned
+       zstandard and lz4 -->
   <exec_depend>python3-zstandard</exec_depend>
   <exec_depend>python3-lz4</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>sensor_msgs</test_depend>
   <test_depend>nav_msgs</test_depend>

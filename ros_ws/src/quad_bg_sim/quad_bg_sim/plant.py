@@ -28,11 +28,8 @@ from .bondgraph.equations import equation_layout, EquationLayout
 from .bondgraph.integrate import DEFAULT_METHOD, make_solver, METHODS
 from .bondgraph.native import kernel_for, NativeKernel
 from .contact import LegContact
+from .errors import SimulationError
 from .models import build_model, Model
-
-
-class SimulationError(RuntimeError):
-    """The integration failed (a non-finite state): the message says when and with what step."""
 
 
 _NO_GUARD = contextlib.nullcontext()

@@ -19,7 +19,7 @@ import bisect
 import json
 import math
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any, Callable, Iterable
 
 from mcap.records import Schema
 from mcap_ros2.decoder import DecoderFactory
@@ -38,15 +38,16 @@ class RunDataError(BagError):
     """A bag that lacks what a run record needs (one line, naming the bag and the topic)."""
 
 
+def _stamp(label: str) -> int:
+    try:
+        return parse_stamp_label(label)
+    except ValueError:
+        return _UNREADABLE
+
+
 def _labelled(msg: Any) -> tuple[list[str], list[float], int | None]:
     labels, data, stamp_text = read_labelled(msg)
-    stamp = None
-    if stamp_text is not None:
-        try:
-            stamp = parse_stamp_label(stamp_text)
-        except ValueError:
-            stamp = _UNREADABLE
-    return list(labels), data.tolist(), stamp
+    return list(labels), data.tolist(), None if stamp_text is None else _stamp(stamp_text)
 
 
 def _decoders(reader: BagReader) -> dict[str, Any]:
@@ -69,10 +70,13 @@ def _yaw(q: Any) -> float:
     return math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
 
 
-def record_from_bag(path: str | Path, namespace: str = '') -> RunRecord:
+def record_from_bag(path: str | Path, namespace: str = '',
+                    warn: Callable[[str], None] | None = None) -> RunRecord:
     """
     Read a bag recorded from the node graph into a run record.
 
+    :param warn: called with one line per topic whose arrays carry a stamp label that does not
+        parse (those arrays are matched to no state).
     :raises RunDataError: the bag has no ``joint_states``, or they carry no joints.
     :raises BagError: the bag itself cannot be read.
     """
@@ -124,6 +128,8 @@ def record_from_bag(path: str | Path, namespace: str = '') -> RunRecord:
                            tw.linear.y, tw.angular.z]
         body[:, 2] = np.unwrap(body[:, 2])
     sample_of = _StateIndex(index_of, [log for log, _ in states])
+    if warn is not None:
+        _warn_unreadable(path, by_topic, topics, warn)
     legs, stance, slip = _contacts(by_topic.get(topics['foot_contacts'] or '', []),
                                    sample_of, n)
     power_names, energies, stored, residual = _energies(
@@ -138,6 +144,17 @@ def record_from_bag(path: str | Path, namespace: str = '') -> RunRecord:
         currents=np.zeros_like(theta) if currents is None else _fill(currents, 0 * theta),
         body=body, stance=stance, slip=slip, energies=energies, stored=stored,
         residual=residual, meta=meta)
+
+
+def _warn_unreadable(path: str | Path, by_topic: dict[str, list],
+                     topics: dict[str, str | None], warn: Callable[[str], None]) -> None:
+    for name in ('motor_currents', 'foot_contacts', 'energy'):
+        topic = topics[name]
+        labels = [read_labelled(msg)[2] for _, msg in by_topic.get(topic, []) if topic]
+        bad = [label for label in labels if label is not None and _stamp(label) == _UNREADABLE]
+        if bad:
+            warn(f'{path}: {topic}: {len(bad)} of {len(labels)} messages carry a stamp label '
+                 f'that does not parse (first: {bad[0]!r}); they are matched to no state')
 
 
 def _command_row(msg: Any) -> tuple[int | None, list[float]]:
@@ -230,13 +247,14 @@ def _info(by_topic: dict[str, list], topics: dict[str, str | None]) -> dict[str,
     return out
 
 
-def records_from_bags(paths: Iterable[str | Path]) -> dict[str, RunRecord]:
-    """Read several bags, labelled by directory name (made unique)."""
+def records_from_bags(paths: Iterable[str | Path],
+                      warn: Callable[[str], None] | None = None) -> dict[str, RunRecord]:
+    """Read several bags, labelled by directory name (made unique); ``warn`` as for one."""
     out: dict[str, RunRecord] = {}
     for path in paths:
         label = Path(path).name or str(path)
         base, k = label, 2
         while label in out:
             label, k = f'{base}_{k}', k + 1
-        out[label] = record_from_bag(path)
+        out[label] = record_from_bag(path, warn=warn)
     return out

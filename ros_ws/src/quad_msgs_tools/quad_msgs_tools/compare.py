@@ -14,13 +14,14 @@ import json
 import math
 from pathlib import Path
 import re
-from typing import Any, Callable, Iterable, Mapping, Sequence
+from typing import Any, Callable, Iterable, Mapping, Sequence, TYPE_CHECKING
 
 from quad_bg_sim.analysis.metrics import compute_metrics
 from quad_bg_sim.analysis.run_record import RunRecord
-from quad_bg_sim.models import build_model
-from quad_bg_sim.runner import run, RunConfig
 from quad_gait.gaits import resolve_gait
+
+if TYPE_CHECKING:       # the engine is imported by the offline runs only, when they run
+    from quad_bg_sim.runner import RunConfig
 
 # Settings every record's meta carries when the offline runner made it (a bag may lack some).
 SETTINGS = ('duration_s', 'physics_step_s', 'control_period_s', 'method', 'mirrored')
@@ -91,7 +92,7 @@ def parse_gaits(text: str) -> list[str]:
 
 def offline_configs(gaits: Sequence[str], model: str = 'quad', duration: float = 10.0,
                     physics_step: float = 1e-3,
-                    control_period: float = 2e-3) -> dict[str, RunConfig]:
+                    control_period: float = 2e-3) -> dict[str, 'RunConfig']:
     """
     One run configuration per gait, checked before anything runs.
 
@@ -101,6 +102,8 @@ def offline_configs(gaits: Sequence[str], model: str = 'quad', duration: float =
     :raises ValueError: an unknown model or gait, a gait that does not fit the model, or a bad
         duration or step; the message names the input.
     """
+    from quad_bg_sim.models import build_model
+    from quad_bg_sim.runner import RunConfig
     if not gaits:
         raise ValueError('no gaits to compare')
     built = build_model(model)
@@ -112,7 +115,7 @@ def offline_configs(gaits: Sequence[str], model: str = 'quad', duration: float =
     return configs
 
 
-def run_offline(configs: Mapping[str, RunConfig],
+def run_offline(configs: Mapping[str, 'RunConfig'],
                 progress: Callable[[int, int, str, float], None] | None = None
                 ) -> dict[str, RunRecord]:
     """
@@ -122,6 +125,7 @@ def run_offline(configs: Mapping[str, RunConfig],
         (fraction 0), about every simulated second and when it ends (fraction 1).
     :return: label -> record, in the order of ``configs``.
     """
+    from quad_bg_sim.runner import run
     records = {}
     count = len(configs)
     for index, (label, config) in enumerate(configs.items()):

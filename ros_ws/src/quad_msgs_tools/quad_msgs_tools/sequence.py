@@ -2,17 +2,19 @@
 The recorder's check of a publisher's sequence: stamps read from the CDR bytes, gaps counted.
 
 The simulator stamps every state (``joint_states`` and ``odom`` in their header, ``clock`` in
-its time, labelled arrays in a last dimension labelled ``stamp=<sec>.<nanosec>``) and
-publishes consecutive states one period apart; it re-publishes its first state while it waits,
-and a reset starts the stamps again at 0. :func:`stamp_reader` reads a message's stamp without
-deserializing it; :class:`SequenceCheck` follows one topic's stamps in bounded memory and
-tells how many states are missing between the first and the last, and where.
+its time, labelled arrays in a last dimension labelled ``stamp=<sec>.<nanosec>``, parsed by
+:mod:`quad_gait.protocol`) and publishes consecutive states one period apart; it re-publishes
+its first state while it waits, and a reset starts the stamps again at 0. :func:`stamp_reader`
+reads a message's stamp without deserializing it; :class:`SequenceCheck` follows one topic's
+stamps in bounded memory and tells how many states are missing between the first and the last,
+and where.
 """
 
 import struct
 from typing import Callable
 
-STAMP_PREFIX = b'stamp='
+from quad_gait.protocol import parse_stamp_label
+
 # Types whose first field is a std_msgs/Header or a builtin_interfaces/Time: stamp at offset 0.
 _STAMPED_FIRST = ('rosgraph_msgs/msg/Clock',)
 _LABELLED = ('std_msgs/msg/Float64MultiArray', 'std_msgs/msg/Float32MultiArray')
@@ -48,12 +50,9 @@ def _stamp_label(data: bytes) -> int | None:
             pos = 4 + ((pos - 4 + 3) & ~3) + 8
     except struct.error:
         return None
-    if not label.startswith(STAMP_PREFIX):
-        return None
-    sec, _, nsec = label[len(STAMP_PREFIX):].partition(b'.')
     try:
-        return int(sec) * 1_000_000_000 + int(nsec)
-    except ValueError:
+        return parse_stamp_label(label.decode('ascii'))
+    except (UnicodeDecodeError, ValueError):
         return None
 
 

@@ -248,21 +248,24 @@ def test_a_file_that_is_not_a_bag(tmp_path, content):
     assert str(path) in one_line(info.value)
 
 
-def test_compare_names_the_bag_whose_stamp_label_is_malformed(tmp_path, capsys):
-    # The lax stamp parser raises on 'stamp=never'; compare turns that into one line.
+def test_compare_warns_of_the_arrays_whose_stamp_label_is_malformed(tmp_path, capsys):
+    # Arrays whose stamp label does not parse are matched to no state; compare says so in one
+    # line naming the bag and the topic, and compares the rest.
     from quad_msgs_tools.cli import compare
-    rec = SimRecording(tmp_path / 'bad_stamp', ('a',))
-    rec.state(0, [0.0])
-    rec.answer(0, [0.0], [1.0], stamp='stamp=never')
+    rec = SimRecording(tmp_path / 'bad_stamp', JOINTS, LEGS, POWER)
+    rec.info(SIM_INFO, GAIT_INFO)
+    for k in range(N):
+        ns = START_NS + k * PERIOD_NS
+        rec.state(ns, theta_of(k), [0.5 * k] * 4, contacts=contacts_of(k),
+                  energies=energies_of(k), stored_change=0.3 * k, residual=1e-9 * k)
+        rec.answer(ns, [0.011 * k] * 4, [1.0, -1.0, 2.0, -2.0],
+                   stamp='stamp=never' if k == 3 else None)
     bag = rec.write()
-    try:
-        code = compare.main([str(bag), '--out', str(tmp_path / 'out'), '--quiet'])
-    except SystemExit as exc:
-        code = exc.code
-    assert code == 2
+    assert compare.main([str(bag), '--out', str(tmp_path / 'out'), '--quiet']) == 0
     err = capsys.readouterr().err
-    assert err.count('\n') == 1 and err.startswith(f'compare: error: {bag}: ')
-    assert 'Traceback' not in err
+    assert err.count('\n') == 1 and err.startswith(f'compare: warning: {bag}: /motor_currents: '
+                                                   f'1 of {N} messages carry a stamp label')
+    assert "'stamp=never'" in err and 'Traceback' not in err
 
 
 # -- arrays matched by the protocol's stamp labels (bags written with rclpy's serializer) ----

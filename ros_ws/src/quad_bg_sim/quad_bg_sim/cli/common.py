@@ -6,12 +6,11 @@ from pathlib import Path
 import sys
 from typing import Callable, NoReturn
 
-from ..bondgraph.graph import BondGraphError
-from ..models.parameters import ParameterError
-from ..plant import SimulationError
+from ..errors import SimulationError
 
-# Errors a user causes with bad input; anything else is a bug and keeps its traceback.
-USER_ERRORS = (BondGraphError, ParameterError, SimulationError, ValueError, OSError)
+# Errors a user causes with bad input (BondGraphError, ParameterError and ExpressionError are
+# ValueErrors); anything else is a bug and keeps its traceback.
+USER_ERRORS = (SimulationError, ValueError, OSError)
 
 
 class OneLineParser(argparse.ArgumentParser):

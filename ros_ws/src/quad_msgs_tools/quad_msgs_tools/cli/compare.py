@@ -3,7 +3,7 @@
 import sys
 
 from quad_bg_sim.cli.common import guarded, OneLineParser
-from quad_bg_sim.models import MODELS
+from quad_gait.gaits import load_models
 
 from ..bag_record import records_from_bags
 from ..compare import (check_output_dir, offline_configs, parse_gaits, run_offline,
@@ -23,7 +23,7 @@ def _parser() -> OneLineParser:
     p.add_argument('--offline', action='store_true', help='simulate the gaits offline')
     p.add_argument('--gaits', default='trot,pace,bound,amble',
                    help='comma-separated gait names (default trot,pace,bound,amble)')
-    p.add_argument('--model', default='quad', help=f"model id: {', '.join(MODELS)} (quad)")
+    p.add_argument('--model', default='quad', help=f"model id: {', '.join(load_models())} (quad)")
     p.add_argument('--duration', type=float, default=10.0, help='simulated seconds (10)')
     p.add_argument('--step', type=float, default=1e-3, help='physics step, s (0.001)')
     p.add_argument('--control-period', type=float, default=2e-3,
@@ -41,6 +41,10 @@ def _progress(index: int, count: int, label: str, fraction: float) -> None:
         print(file=sys.stderr, flush=True)
 
 
+def _warn(message: str) -> None:
+    print(f'{PROG}: warning: {message}', file=sys.stderr)
+
+
 def _records(bags: list[str]) -> dict:
     """Read the bags; any failure is one line naming the bag it came from."""
     current = []
@@ -51,7 +55,7 @@ def _records(bags: list[str]) -> dict:
             yield bag
 
     try:
-        return records_from_bags(each())
+        return records_from_bags(each(), warn=_warn)
     except BagError as exc:
         raise ValueError(str(exc)) from None
     except OSError as exc:
