@@ -84,7 +84,7 @@ class StateSampler:
         """Observe the plant's current state."""
         efforts, flows = plant.bond_values()
         if self.plant_powers:
-            powers = np.array(list(plant.powers().values()))
+            powers = plant.group_powers()
         else:
             with np.errstate(over='ignore', invalid='ignore'):
                 # A diverging state shows as non-finite values (Observation.is_finite), not
@@ -96,13 +96,14 @@ class StateSampler:
             # The resistor's effort opposes the slip; the force on the foot is its negative.
             traction[0], traction[1] = -efforts[b[:, 0]], -efforts[b[:, 1]]
             traction[2], traction[3] = flows[b[:, 0]], flows[b[:, 1]]
+        pose, twist = plant.pose(), plant.twist()
         return Observation(
             ns=ns_of_time(plant.t), theta=plant.joint_positions(),
             omega=plant.joint_velocities(), torque=efforts[self._torque_bonds],
             drive_power=powers[self._drive], energies=plant.energies.copy(),
             stored_change=plant.stored_energy() - plant.initial_energy,
-            residual=plant.power_balance_residual(powers), body=plant.body_state(),
-            pose=plant.pose(), twist=plant.twist(),
+            residual=plant.power_balance_residual(powers), body=plant.body_state(pose, twist),
+            pose=pose, twist=twist,
             stance=np.array([plant.contacts[leg].stance for leg in self.legs], dtype=bool),
             traction=traction)
 

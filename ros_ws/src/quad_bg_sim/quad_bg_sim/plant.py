@@ -250,7 +250,8 @@ class Plant:
         :raises ValueError: unless ``currents`` holds one finite number per motor.
         """
         values = np.asarray(currents, dtype=float)
-        if values.shape != self._current_idx.shape or not np.all(np.isfinite(values)):
+        if (values.shape != self._current_idx.shape
+                or not all(map(math.isfinite, values.tolist()))):
             raise ValueError(f'currents: expected {len(self._current_idx)} finite values, got '
                              f'{np.array2string(values.ravel(), threshold=8)}')
         self.u[self._current_idx] = values
@@ -305,8 +306,11 @@ class Plant:
 
     def powers(self) -> dict[str, float]:
         """Return the grouped powers [W] at the current state (drive_<joint>, mechanical, ...)."""
-        values = self._group_powers(self.solver.t, self.solver.y)
-        return dict(zip(self.power_names, values.tolist()))
+        return dict(zip(self.power_names, self.group_powers().tolist()))
+
+    def group_powers(self) -> np.ndarray:
+        """Return the grouped powers [W] at the current state, in the order of ``power_names``."""
+        return self._group_powers(self.solver.t, self.solver.y)
 
     def energy_totals(self) -> dict[str, float]:
         """Energies [J] integrated since the last reset, by group."""
@@ -339,9 +343,16 @@ class Plant:
             return v
         return np.array([v[0], v[1], 0.0, 0.0, 0.0, v[2]])
 
-    def body_state(self) -> np.ndarray:
-        """Planar summary: world x, y, heading ψ and body-frame u, v, yaw rate; shape (6,)."""
-        p, tw = self.pose(), self.twist()
+    def body_state(self, pose: np.ndarray | None = None,
+                   twist: np.ndarray | None = None) -> np.ndarray:
+        """
+        Planar summary: world x, y, heading ψ and body-frame u, v, yaw rate; shape (6,).
+
+        :param pose: :meth:`pose` and :meth:`twist` at the current state, when the caller has
+            them at hand (default: evaluated now).
+        """
+        p = self.pose() if pose is None else pose
+        tw = self.twist() if twist is None else twist
         qw, qx, qy, qz = p[3:]
         yaw = math.atan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
         if not self.model.spatial:
@@ -373,9 +384,7 @@ class Plant:
         :param powers: the group powers at the current state [W], in the order of
             ``power_names``, when the caller has them at hand (default: evaluated now).
         """
-        if powers is None:
-            powers = self._group_powers(self.solver.t, self.solver.y)
-        p = powers.tolist()
+        p = (self.group_powers() if powers is None else powers).tolist()
         source = sum(p[i] for i in self._source_groups)
         dissipated = sum(p[i] for i in self._dissipated_groups)
         storage = p[self._storage_group]
