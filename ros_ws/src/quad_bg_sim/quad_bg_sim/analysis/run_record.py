@@ -14,6 +14,7 @@ from dataclasses import dataclass, field, fields, replace
 import json
 from pathlib import Path
 from typing import Any
+import zipfile
 
 import numpy as np
 
@@ -141,14 +142,55 @@ def load_record(path: str | Path) -> RunRecord:
     """
     Read a record written by :func:`save_record`.
 
-    :raises ValueError: the file is not such a record.
+    :raises ValueError: the file is not such a record (one line naming it and what is wrong).
     """
     try:
         with np.load(path, allow_pickle=False) as data:
             header = json.loads(str(data['header']))
             arrays = {name: data[name] for name in SAMPLE_FIELDS}
-    except (OSError, KeyError, ValueError) as exc:
+    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as exc:
         raise ValueError(f'{path}: not a run record: {exc}') from None
+    problem = _header_problem(header) or _shape_problem(header, arrays)
+    if problem:
+        raise ValueError(f'{path}: not a run record: {problem}')
     for key in ('joints', 'legs', 'power_names'):
         header[key] = tuple(header[key])
     return RunRecord(**header, **arrays)
+
+
+_HEADER_FIELDS = ('model', 'gait', 'joints', 'legs', 'walking', 'power_names', 'meta')
+
+
+def _header_problem(header: Any) -> str | None:
+    if not isinstance(header, dict):
+        return f'the header is a JSON {type(header).__name__}, not an object'
+    missing = [k for k in _HEADER_FIELDS if k not in header]
+    unknown = sorted(set(header) - set(_HEADER_FIELDS))
+    if missing or unknown:
+        return '; '.join(filter(None, [missing and f"the header lacks {', '.join(missing)}",
+                                       unknown and f"unknown header keys {', '.join(unknown)}"]))
+    names = ('joints', 'legs', 'power_names')
+    bad = [k for k in names if not (isinstance(header[k], list)
+                                    and all(isinstance(v, str) for v in header[k]))]
+    if not isinstance(header['model'], str):
+        bad.append('model')
+    if not (header['gait'] is None or isinstance(header['gait'], str)):
+        bad.append('gait')
+    if not isinstance(header['walking'], bool):
+        bad.append('walking')
+    if not isinstance(header['meta'], dict):
+        bad.append('meta')
+    return f"header values of the wrong type: {', '.join(bad)}" if bad else None
+
+
+def _shape_problem(header: dict, arrays: dict[str, np.ndarray]) -> str | None:
+    if arrays['t'].ndim != 1:
+        return f"t has shape {arrays['t'].shape}, not one time per sample"
+    n = len(arrays['t'])
+    nj, nl, ng = len(header['joints']), len(header['legs']), len(header['power_names'])
+    expected = {'t': (n,), 'theta': (n, nj), 'omega': (n, nj), 'reference': (n, nj),
+                'currents': (n, nj), 'body': (n, 6), 'stance': (n, nl), 'slip': (n, nl),
+                'energies': (n, ng), 'stored': (n,), 'residual': (n,)}
+    bad = [f'{name} {arrays[name].shape} (expected {shape})'
+           for name, shape in expected.items() if arrays[name].shape != shape]
+    return f"arrays of the wrong shape: {', '.join(bad)}" if bad else None

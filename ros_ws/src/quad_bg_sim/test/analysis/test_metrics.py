@@ -11,8 +11,8 @@ import math
 import numpy as np
 import pytest
 
-from quad_bg_sim.metrics import compute_metrics, MetricsAccumulator
-from quad_bg_sim.record import RunRecord
+from quad_bg_sim.analysis.metrics import compute_metrics, MetricsAccumulator
+from quad_bg_sim.analysis.run_record import RunRecord
 
 LEGS = ('front', 'rear')
 JOINTS = ('front_link1', 'front_link2', 'rear_link1', 'rear_link2')

@@ -7,14 +7,12 @@ every dtype and every shape; a file that is not such a record is one ValueError 
 
 from dataclasses import fields
 import json
-import zipfile
 
 import numpy as np
 import pytest
 
-from quad_bg_sim.conversions import load_record, save_record
+from quad_bg_sim.analysis.run_record import load_record, RunRecord, SAMPLE_FIELDS, save_record
 from quad_bg_sim.models import build_model
-from quad_bg_sim.record import RunRecord, SAMPLE_FIELDS
 
 WALKING = ('front', 'rear')
 
@@ -133,9 +131,6 @@ def test_an_object_array_is_not_unpickled(tmp_path):
     _refused(path)
 
 
-@pytest.mark.xfail(strict=True, reason='load_record catches only OSError, KeyError and '
-                   'ValueError around np.load: a cut file raises zipfile.BadZipFile, an empty '
-                   'one EOFError')
 @pytest.mark.parametrize('cut', ['empty', 'half', 'end'])
 def test_a_truncated_file(tmp_path, cut):
     data = save_record(filled(), tmp_path / 'whole.npz').read_bytes()
@@ -144,22 +139,21 @@ def test_a_truncated_file(tmp_path, cut):
     _refused(path)
 
 
-def test_a_truncated_file_is_refused_today_by_an_error_of_the_zip_reader(tmp_path):
-    # What the user of load_record gets today for a cut file (see the xfail above).
-    data = save_record(filled(), tmp_path / 'whole.npz').read_bytes()
-    path = tmp_path / 'cut.npz'
-    path.write_bytes(data[:len(data) // 2])
-    with pytest.raises(zipfile.BadZipFile):
-        load_record(path)
+@pytest.mark.parametrize('header, named', [
+    (_header(joints=None), 'lacks joints'), (_header(model=None), 'lacks model'),
+    (_header(colour='red'), 'unknown header keys colour'), ('[1, 2]', 'JSON list'),
+    (_header(joints='front_link'), 'wrong type: joints'), (_header(walking=1), 'walking'),
+    (_header(gait=3), 'gait'), (_header(meta=[]), 'meta')])
+def test_a_header_with_wrong_keys_or_values(tmp_path, header, named):
+    assert named in _refused(_with_header(tmp_path, header))
 
 
-@pytest.mark.xfail(strict=True, reason='load_record builds the RunRecord outside its error '
-                   'handling: a header with a key missing, an unknown key or not an object '
-                   'raises KeyError or TypeError')
-@pytest.mark.parametrize('header', [
-    _header(joints=None), _header(model=None), _header(colour='red'), '[1, 2]'])
-def test_a_header_with_wrong_keys(tmp_path, header):
-    _refused(_with_header(tmp_path, header))
+@pytest.mark.parametrize('name, shape', [('theta', (7, 3)), ('t', (7, 1)), ('stance', (6, 2)),
+                                         ('energies', (7,))])
+def test_an_array_of_the_wrong_shape(tmp_path, name, shape):
+    arrays = {n: getattr(filled(), n) for n in SAMPLE_FIELDS}
+    arrays[name] = np.zeros(shape)
+    assert name in _refused(_with_header(tmp_path, _header(), arrays))
 
 
 # -- the record's own operations -------------------------------------------------------------
