@@ -157,7 +157,7 @@ def primitives(model_id: str, number: int = 2000) -> dict:
     from quad_bg_sim.plant import Plant
 
     model = build_model(model_id)
-    plant = Plant(model, step=1e-3, native=False)
+    plant = Plant(model, physics_step=1e-3, native=False)
     d, y, u, P = plant.derived, plant.y.copy(), plant.u.copy(), plant.P
     code = d.code
     n = len(y)
@@ -185,7 +185,7 @@ def primitives(model_id: str, number: int = 2000) -> dict:
     kernel = d.kernel
     if kernel is None:
         return out
-    native = Plant(model, step=1e-3)
+    native = Plant(model, physics_step=1e-3)
     bound = native.native
     out['c'] = {
         'solver': f'{type(native.solver).__name__} on the C kernel'

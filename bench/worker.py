@@ -112,7 +112,7 @@ class Session:
         options = {k: v for k, v in (('rtol', args.rtol), ('atol', args.atol)) if v is not None}
         zeros = np.zeros(len(model.joints))
         start = controller.command(0.0, zeros, zeros)[0]
-        self.plant = Plant(model, step=args.step, method=args.method, initial_angles=start,
+        self.plant = Plant(model, physics_step=args.step, method=args.method, initial_angles=start,
                            solver_options=options, native=not args.python)
         self.model, self.controller = model, controller
         self.sampler = StateSampler(self.plant, plant_powers=True)

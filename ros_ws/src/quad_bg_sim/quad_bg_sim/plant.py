@@ -114,7 +114,7 @@ class Plant:
     One simulated robot.
 
     :param model: a built model (see :func:`~quad_bg_sim.models.build_model`).
-    :param step: physics step [s].
+    :param physics_step: the integrator's fixed step [s] (:meth:`step` takes a number of them).
     :param method: integrator (a key of :data:`~quad_bg_sim.bondgraph.integrate.METHODS`).
     :param initial_angles: joint angles at t = 0 [rad], shape (n_joints,); default 0.
     :param solver_options: keyword options of the method (see
@@ -123,7 +123,7 @@ class Plant:
         Python programs, the reference implementation).
     """
 
-    def __init__(self, model: Model, step: float = 1e-3, method: str = DEFAULT_METHOD,
+    def __init__(self, model: Model, physics_step: float = 1e-3, method: str = DEFAULT_METHOD,
                  initial_angles: Sequence[float] | None = None,
                  solver_options: Mapping[str, object] | None = None,
                  native: bool = True) -> None:
@@ -188,7 +188,7 @@ class Plant:
         self._storage_group = names.index('storage')
         self.method = method
         self._solver_options = dict(solver_options or {})
-        self._step = float(step)
+        self._step = float(physics_step)
         self.reset(initial_angles)
 
     # -- control --------------------------------------------------------------------------
@@ -240,7 +240,8 @@ class Plant:
         return self.solver.y
 
     @property
-    def step_size(self) -> float:
+    def physics_step(self) -> float:
+        """The integrator's fixed step [s]."""
         return self._step
 
     def set_currents(self, currents: Sequence[float]) -> None:

@@ -266,8 +266,8 @@ def run_streamed(config: RunConfig, progress: Callable[[float], None] | None = N
         n_kept = min(n_total, int(round(config.record_duration / config.control_period)) + 1)
         what = f'{record_name} {config.record_duration:g} s'
     start = controller.gait.reference(0.0, model.joints)[0]
-    plant = Plant(model, step=config.physics_step, method=config.method, initial_angles=start,
-                  solver_options=config.solver_options, native=config.native)
+    plant = Plant(model, physics_step=config.physics_step, method=config.method,
+                  initial_angles=start, solver_options=config.solver_options, native=config.native)
     per_sample = RunRecord.bytes_per_sample(model, plant.power_names)
     check_record_fits(n_kept + min(n_total, CHUNK_SAMPLES), per_sample, what)
     gait_name = gait.name if model.walking else None

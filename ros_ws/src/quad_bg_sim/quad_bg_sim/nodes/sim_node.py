@@ -325,7 +325,7 @@ class SimNode(Node):
         self.gait = gait
         self.get_logger().info(f"deriving the equations of model '{model.name}'...")
         wall = time.perf_counter()
-        self.plant = Plant(model, step=s.physics_step, method=s.method,
+        self.plant = Plant(model, physics_step=s.physics_step, method=s.method,
                            initial_angles=self.initial_angles)
         self.get_logger().info(f'ready in {time.perf_counter() - wall:.1f} s: {s.publish_rate:g}'
                                f' Hz, {s.substeps} physics step(s) of {s.physics_step:g} s per '

@@ -76,7 +76,7 @@ def test_torque_free_tumbling_conserves_energy_and_momentum():
 def standing():
     model = build_model('quad3d')
     angles = np.array([0.1047, 0.1047] * 4)
-    plant = Plant(model, step=1e-3, initial_angles=angles)
+    plant = Plant(model, physics_step=1e-3, initial_angles=angles)
     servo = load_servo('quad3d', model.joints)
     residual = 0.0
     for _ in range(1500):
@@ -187,7 +187,7 @@ def lifted():
     """Stand for 1 s, then switch the front-left leg to swing for 0.1 s."""
     model = build_model('quad3d')
     angles = np.array([0.1047, 0.1047] * 4)
-    plant = Plant(model, step=1e-3, initial_angles=angles)
+    plant = Plant(model, physics_step=1e-3, initial_angles=angles)
     servo = load_servo('quad3d', model.joints)
 
     def hold(n):
@@ -240,7 +240,7 @@ def _walk(model_id: str, gait: str, seconds: float):
     model = build_model(model_id)
     gait, _ = resolve_gait(gait, model.name, model.legs)
     controller = GaitController(gait, servo_builder(model.name), joints=model.joints)
-    plant = Plant(model, step=1e-3,
+    plant = Plant(model, physics_step=1e-3,
                   initial_angles=controller.gait.reference(0.0, model.joints)[0])
     attitude, residual, start = [], 0.0, plant.pose()[:3].copy()
     for k in range(int(round(seconds / 2e-3))):
@@ -315,7 +315,7 @@ def test_held_hips_rest_on_the_suspensions_at_the_static_deflection():
     # total weight, and the springs' moments about the centre of mass balance.
     model = build_model('quad3d_held')
     p = model.parameters
-    plant = Plant(model, step=1e-3, initial_angles=[0.1047] * len(model.joints))
+    plant = Plant(model, physics_step=1e-3, initial_angles=[0.1047] * len(model.joints))
     servo = load_servo('quad3d_held', model.joints)
     hold = np.full(len(model.joints), 0.1047)
     zero = np.zeros(len(model.joints))
