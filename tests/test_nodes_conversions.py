@@ -282,32 +282,24 @@ def _plant_sample(record, k, plant, reference, currents):
         record.slip[k] = [np.hypot(traction[leg][2], traction[leg][3]) for leg in record.legs]
 
 
-def test_stored_sample_is_the_runner_sample(stepped):
+@pytest.mark.parametrize('plant_powers', [False, True])
+def test_stored_sample_is_the_runner_sample(stepped, plant_powers):
+    # The sim node's sampler (bond values at hand) agrees with the plant's accessors; the
+    # runner's (plant_powers) stores the plant's own numbers bit for bit.
     model, plant, controller = stepped
     ref, _, currents = controller.command(plant.t, plant.joint_positions(),
                                           plant.joint_velocities())
     ours = RunRecord.empty(model, 'g', 1, plant.power_names)
     theirs = RunRecord.empty(model, 'g', 1, plant.power_names)
-    ours.store(0, StateSampler(plant).observe(plant), ref, currents)
+    obs = StateSampler(plant, plant_powers=plant_powers).observe(plant)
+    ours.store(0, obs, ref, currents, plant.t if plant_powers else None)
     _plant_sample(theirs, 0, plant, ref, currents)
     for name in ('theta', 'omega', 'reference', 'currents', 'body', 'stance', 'slip',
                  'energies', 'stored', 'residual'):
         np.testing.assert_array_equal(getattr(ours, name), getattr(theirs, name), err_msg=name)
-    assert ours.t[0] == pytest.approx(theirs.t[0], abs=1e-12)
-
-
-def test_the_runner_sampler_stores_the_plant_own_numbers_bit_for_bit(stepped):
-    # plant_powers: the offline runner's record, every number as the plant's accessors give it.
-    model, plant, controller = stepped
-    ref, _, currents = controller.command(plant.t, plant.joint_positions(),
-                                          plant.joint_velocities())
-    ours = RunRecord.empty(model, 'g', 1, plant.power_names)
-    theirs = RunRecord.empty(model, 'g', 1, plant.power_names)
-    ours.store(0, StateSampler(plant, plant_powers=True).observe(plant), ref, currents, plant.t)
-    _plant_sample(theirs, 0, plant, ref, currents)
-    for name in ('t', 'theta', 'omega', 'reference', 'currents', 'body', 'stance', 'slip',
-                 'energies', 'stored', 'residual'):
-        assert getattr(ours, name).tobytes() == getattr(theirs, name).tobytes(), name
+        if plant_powers:
+            assert getattr(ours, name).tobytes() == getattr(theirs, name).tobytes(), name
+    assert ours.t[0] == pytest.approx(theirs.t[0], abs=0 if plant_powers else 1e-12)
 
 
 def test_observation_matches_the_plant(stepped):

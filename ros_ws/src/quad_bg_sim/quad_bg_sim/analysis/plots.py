@@ -6,7 +6,7 @@ several runs (Fig. 4.12) and the x-y path.
 """
 
 from pathlib import Path
-from typing import Mapping
+from typing import Callable, Mapping
 
 import matplotlib
 
@@ -47,27 +47,26 @@ def plot_joint_angles(record: RunRecord, path: str | Path, title: str | None = N
 
 def plot_body_x(records: Mapping[str, RunRecord], path: str | Path) -> Path:
     """Body x against time for several runs in one figure."""
-    fig, ax = plt.subplots(figsize=(8, 4.5))
-    for label, rec in records.items():
-        ax.plot(rec.t, rec.body[:, 0], label=label)
-    ax.set_xlabel('time [s]')
-    ax.set_ylabel('body x [m]')
-    ax.grid(alpha=0.3)
-    ax.legend()
-    ax.set_title('Distance travelled')
-    fig.tight_layout()
-    return _save(fig, path)
+    return _plot_runs(records, path, lambda rec: (rec.t, rec.body[:, 0]), 'time [s]',
+                      'body x [m]', 'Distance travelled')
 
 
 def plot_paths(records: Mapping[str, RunRecord], path: str | Path) -> Path:
     """Plot the x-y paths of several runs."""
+    return _plot_runs(records, path, lambda rec: (rec.body[:, 0], rec.body[:, 1]), 'x [m]',
+                      'y [m]', 'Body path in odom')
+
+
+def _plot_runs(records: Mapping[str, RunRecord], path: str | Path,
+               xy: Callable[[RunRecord], tuple], xlabel: str,
+               ylabel: str, title: str) -> Path:
     fig, ax = plt.subplots(figsize=(8, 4.5))
     for label, rec in records.items():
-        ax.plot(rec.body[:, 0], rec.body[:, 1], label=label)
-    ax.set_xlabel('x [m]')
-    ax.set_ylabel('y [m]')
+        ax.plot(*xy(rec), label=label)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
     ax.grid(alpha=0.3)
     ax.legend()
-    ax.set_title('Body path in odom')
+    ax.set_title(title)
     fig.tight_layout()
     return _save(fig, path)
