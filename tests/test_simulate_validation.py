@@ -153,3 +153,39 @@ def test_an_impossible_set_value_is_refused(assignment, words):
     line = _error_line(_run('--model', 'quad', '--duration', '0.1', '--quiet', '--set',
                             assignment))
     assert words in line, line
+
+
+# -- velocity profiles (--cmd-vel) -----------------------------------------------------------
+@pytest.mark.parametrize('content, words', [
+    ('segments:\n  - {t: 1.0, vx: 0.3}\n  - {t: 0.5, vx: 0.2}\n', 'times must increase'),
+    ('segments:\n  - {t: 0.0, vx: .nan}\n', 'segments[0].vx'),
+    ('segments: [{t: 0, vx: 0.2\n', 'profile.yaml'),
+    ('speed: 3\n', "'segments': missing"),
+    ('segments:\n  - {t: 0.0, vx: .inf}\n', "segments[0].vx': expected a finite number"),
+])
+def test_a_bad_velocity_profile_is_one_line_before_the_run(tmp_path, content, words):
+    path = tmp_path / 'profile.yaml'
+    path.write_text(content)
+    line = _error_line(_run('--model', 'quad', '--gait', 'trot', '--cmd-vel', str(path)))
+    assert str(path) in line and words in line
+
+
+def test_a_velocity_profile_for_a_model_that_does_not_walk_is_refused(tmp_path):
+    path = tmp_path / 'profile.yaml'
+    path.write_text('segments:\n  - {t: 0.0, vx: 0.3}\n')
+    line = _error_line(_run('--model', 'leg', '--cmd-vel', str(path)))
+    assert "model 'leg' does not walk" in line
+
+
+def test_a_steered_run_reports_its_tracking_and_warns_of_clamped_commands(tmp_path):
+    path = tmp_path / 'profile.yaml'
+    path.write_text('segments:\n  - {t: 0.0, vx: 0.3}\n  - {t: 1.0, vx: 99.0}\n')
+    result = _run('--model', 'quad', '--gait', 'trot', '--duration', '2', '--cmd-vel',
+                  str(path), '--json', '--quiet')
+    assert result.returncode == 0, result.stderr
+    tracking = json.loads(result.stdout)['cmd_vel_tracking']
+    assert set(tracking) >= {'vx_rms_mps', 'wz_rms_radps', 'vx_mean_ratio', 'final_pose'}
+    assert tracking['heading_hold'] is True                     # auto: on with --cmd-vel
+    assert result.stderr.strip().splitlines() == [
+        f'simulate: warning: --cmd-vel {path}: segment at 1 s: linear.x 99 m/s outside 0 .. '
+        f"{tracking['envelope']['vx_max_mps']:.3f} (clamped)"]

@@ -20,6 +20,8 @@ import yaml
 from quad_gait.config import config_path
 from quad_gait.controller import GaitController, servo_builder
 from quad_gait.gaits import resolve_gait
+from quad_gait.steering import no_slip_speed
+from quad_gait.velocity_profile import ProfilePlayer, Segment
 
 from .analysis.metrics import MetricsAccumulator
 from .analysis.run_record import RunRecord
@@ -51,6 +53,9 @@ class RunConfig:
         programs; the results agree to rounding).
     :param record_duration: simulated seconds kept in the returned record (None: the whole
         run); the metrics of :func:`run_streamed` cover the whole run either way.
+    :param cmd_vel: a velocity-command profile (quad_gait.velocity_profile) that steers the
+        gait (closed loop, quad_gait.steering); None walks the open-loop schedule.
+    :param heading_hold: close the heading loop (with the nominal stride when no profile).
     """
 
     model: str = 'leg'
@@ -68,6 +73,13 @@ class RunConfig:
     solver_options: dict[str, object] = field(default_factory=dict)
     native: bool = True
     record_duration: float | None = None
+    cmd_vel: tuple[Segment, ...] | None = None
+    heading_hold: bool = False
+
+    @property
+    def steered(self) -> bool:
+        """Whether the closed-loop steering drives the gait."""
+        return bool(self.cmd_vel) or self.heading_hold
 
     def __post_init__(self) -> None:
         for name in ('duration', 'physics_step', 'control_period'):
@@ -257,6 +269,7 @@ def run_streamed(config: RunConfig, progress: Callable[[float], None] | None = N
                            config.mirrored)
     controller = GaitController(gait, servo_builder(model.name, config.servo_file),
                                 joints=model.joints)
+    tracking = _Tracking(controller, model, config) if config.steered else None
     n_sub = int(round(config.control_period / config.physics_step))
     n_control = int(round(config.duration / config.control_period))
     n_total = n_control + 1
@@ -302,8 +315,15 @@ def run_streamed(config: RunConfig, progress: Callable[[float], None] | None = N
         # schedules have a kink there).
         t = round(k * config.control_period, 9)
         theta, omega = plant.joint_positions(), plant.joint_velocities()
-        ref, _, currents = controller.command(t, theta, omega)
-        chunk.store(filled, sampler.observe(plant), ref, currents, t)
+        if tracking is None:
+            ref, _, currents = controller.command(t, theta, omega)
+            obs = sampler.observe(plant)
+        else:
+            obs = sampler.observe(plant)
+            tracking.command(t)
+            ref, _, currents = controller.command(t, theta, omega, obs.body[:3])
+            tracking.add(obs.body)
+        chunk.store(filled, obs, ref, currents, t)
         filled += 1
         if filled == len(chunk.t):
             flush(filled)
@@ -321,6 +341,8 @@ def run_streamed(config: RunConfig, progress: Callable[[float], None] | None = N
     record.meta['wall_s'] = time.perf_counter() - wall
     record.meta['record_truncated'] = kept < n_total
     result = metrics.result(record.meta['wall_s'])
+    if tracking is not None:
+        result['cmd_vel_tracking'] = tracking.result(plant.body_state())
     if kept < n_total:
         result['record_truncated'] = {
             'record_duration_s': config.record_duration, 'samples_kept': kept,
@@ -335,3 +357,50 @@ def run_many(configs: Mapping[str, RunConfig],
     for key, config in configs.items():
         out[key] = run(config, None if progress is None else (lambda f, k=key: progress(k, f)))
     return out
+
+
+class _Tracking:
+    """The steering of a run from its profile, and how well the body followed the command."""
+
+    def __init__(self, controller: GaitController, model, config: RunConfig) -> None:
+        if not model.walking:
+            raise ValueError(f'model {model.name!r} does not walk: it takes no velocity command')
+        gait = controller.gait
+        half_track = max((abs(h[1]) for h in model.hips.values()), default=0.0)
+        self.steering = controller.steer(no_slip_speed(gait, model.joints, model.link_lengths),
+                                         half_track)
+        if config.heading_hold:
+            self.steering.hold_heading()
+        self.player = ProfilePlayer(config.cmd_vel or ())
+        self.clamped: list[str] = []
+        self._sq = np.zeros(2)
+        self._n = 0
+        self._moving = np.zeros(2)      # sum of achieved and commanded vx while vx > 0
+
+    def command(self, t: float) -> None:
+        segment = self.player.due(t)
+        if segment is not None:
+            for phrase in self.steering.set_command(segment.vx, segment.wz):
+                self.clamped.append(f'segment at {segment.t:g} s: {phrase}')
+
+    def add(self, body: np.ndarray) -> None:
+        if not self.steering.active:
+            return
+        # Heading hold alone commands no speed (the thesis stride): only the yaw rate counts.
+        vx, wz = self.steering.command if not self.steering.nominal else (body[3], 0.0)
+        self._sq += ((body[3] - vx) ** 2, (body[5] - wz) ** 2)
+        self._n += 1
+        if vx > 0.0 and not self.steering.nominal:
+            self._moving += (body[3], vx)
+
+    def result(self, final_body: np.ndarray) -> dict[str, Any]:
+        n = max(self._n, 1)
+        ratio = self._moving[0] / self._moving[1] if self._moving[1] > 0 else None
+        x, y, psi = (float(v) for v in final_body[:3])
+        env = self.steering.envelope
+        return {'vx_rms_mps': None if self.steering.nominal else math.sqrt(self._sq[0] / n),
+                'wz_rms_radps': math.sqrt(self._sq[1] / n),
+                'vx_mean_ratio': ratio, 'final_pose': {'x_m': x, 'y_m': y, 'heading_rad': psi},
+                'heading_hold': self.steering.heading_hold, 'clamped': self.clamped,
+                'envelope': {'no_slip_speed_mps': env.nominal_speed, 'vx_max_mps': env.vx_max,
+                             'wz_max_radps': env.wz_max}}

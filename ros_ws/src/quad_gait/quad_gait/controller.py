@@ -12,6 +12,7 @@ import numpy as np
 
 from quad_gait.gaits import Gait
 from quad_gait.servo import JointServo, load_servo, ServoGains
+from quad_gait.steering import Steering
 
 ServoFor = Callable[[tuple[str, ...]], JointServo]
 
@@ -37,6 +38,9 @@ class GaitController:
         self.start_delay = float(start_delay)
         self.joints: tuple[str, ...] = ()
         self.servo: JointServo | None = None
+        # The closed-loop layer (quad_gait.steering), once the caller attaches one; inactive,
+        # the references are the open-loop schedule's, bit for bit.
+        self.steering: Steering | None = None
         if joints is not None:
             self.prepare(joints)
 
@@ -52,28 +56,48 @@ class GaitController:
         self.gait.reference(0.0, joints)
         self.joints, self.servo = joints, servo
 
-    def reference(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def steer(self, nominal_speed: float, half_track: float, gains=None) -> Steering:
+        """
+        Attach the closed-loop layer (inactive until commanded) for the prepared joints.
+
+        :param nominal_speed: the gait's no-slip speed, m/s
+            (:func:`~quad_gait.steering.no_slip_speed`).
+        :param half_track: half the distance between left and right feet, m.
+        :param gains: :class:`~quad_gait.steering.SteeringGains` (default config/steering.yaml).
+        """
+        from quad_gait.steering import load_steering_gains
+        self.steering = Steering(self.gait, self.joints, nominal_speed, half_track,
+                                 gains or load_steering_gains(), self.scale, self.start_delay)
+        return self.steering
+
+    def reference(self, t: float, body: Sequence[float] | None = None
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """
         Return the reference at time ``t``.
 
         :param t: time, s (the simulation clock).
+        :param body: measured x, y, heading in ``odom`` (for the steering; None: none).
         :return: (angle, rate, acceleration), each shape (n,), in rad, rad/s and rad/s^2.
         """
+        if self.steering is not None and self.steering.active:
+            return self.steering.reference(t, body)
         k = self.scale
         theta, rate, accel = self.gait.reference((t - self.start_delay) * k, self.joints)
         return theta, rate * k, accel * (k * k)
 
-    def command(self, t: float, theta: np.ndarray,
-                omega: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def command(self, t: float, theta: np.ndarray, omega: np.ndarray,
+                body: Sequence[float] | None = None
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """
         Return the reference at ``t`` and the currents that track it.
 
         :param t: time, s.
         :param theta: measured joint angles, rad, in the prepared joint order.
         :param omega: measured joint rates, rad/s.
+        :param body: measured x, y, heading in ``odom`` (for the steering).
         :return: (reference angles, reference rates, currents in A), each shape (n,).
         """
-        ref = self.reference(t)
+        ref = self.reference(t, body)
         return ref[0], ref[1], self.servo.currents(theta, omega, *ref)
 
 

@@ -32,6 +32,13 @@ def _parser() -> OneLineParser:
     p.add_argument('--json', action='store_true', help='print one JSON object')
     p.add_argument('--plot', metavar='FILE.png', help='plot link angles with their references')
     p.add_argument('--quiet', action='store_true', help='no progress on stderr')
+    p.add_argument('--cmd-vel', metavar='PROFILE.yaml',
+                   help='steer the gait with a velocity profile: a list of {t, vx, wz} segments '
+                        '(quad_gait config/cmd_vel_*.yaml)')
+    p.add_argument('--heading-hold', nargs='?', const='on', default='auto',
+                   choices=('auto', 'on', 'off'),
+                   help='close the heading loop: walk straight along the start line, or turn '
+                        'as commanded (auto: on with --cmd-vel; alone: on)')
     p.add_argument('--record-duration', type=float, default=RECORD_DURATION, metavar='S',
                    help='simulated seconds kept in the run record for the plot; the metrics '
                         f'cover the whole run ({RECORD_DURATION:g})')
@@ -44,11 +51,17 @@ def main(argv: list[str] | None = None) -> int:
     def body() -> int:
         if args.plot:
             check_writable(args.plot, '--plot')
+        profile = None
+        if args.cmd_vel:
+            from quad_gait.velocity_profile import load_profile
+            profile = load_profile(args.cmd_vel)
         config = RunConfig(model=args.model, gait=args.gait, duration=args.duration,
                            physics_step=args.step, control_period=args.control_period,
                            method=args.method, tables=tuple(args.params) if args.params else None,
                            overrides=parse_assignments(args.set), mirrored=args.mirrored,
-                           record_duration=args.record_duration)
+                           record_duration=args.record_duration, cmd_vel=profile,
+                           heading_hold=args.heading_hold == 'on'
+                           or args.heading_hold == 'auto' and profile is not None)
 
         def progress(fraction: float) -> None:
             print(f'\rsimulate: {fraction * 100:5.1f} %', end='', file=sys.stderr, flush=True)
@@ -62,6 +75,9 @@ def main(argv: list[str] | None = None) -> int:
         warning = accuracy_warning(args.model, args.step, metrics['energy_balance_rel'])
         if warning:
             print(f'simulate: {warning}', file=sys.stderr)
+        for phrase in metrics.get('cmd_vel_tracking', {}).get('clamped', []):
+            print(f'simulate: warning: --cmd-vel {args.cmd_vel}: {phrase} (clamped)',
+                  file=sys.stderr)
         if record.meta.get('record_truncated') and (args.plot or not args.quiet):
             print(f'simulate: note: the run record keeps the first {args.record_duration:g} s'
                   ' (--record-duration); the metrics cover the whole run', file=sys.stderr)
