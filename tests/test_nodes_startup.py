@@ -30,6 +30,10 @@ pytestmark = [pytest.mark.dds]
     ('trot', {'model': 'leg'}, "gait 'trot' does not apply to model 'leg' (gaits for it: swing"),
     ('walk', {'model': 'quad'}, "gait 'walk' does not apply to model 'quad'"),
     ('gait', {'damping_ratio': -1.0}, 'parameter damping_ratio: out of range Min: 0.0'),
+    ('trot', {'heading_hold': 'sideways'},
+     "parameter heading_hold: expected one of auto, on, off, got 'sideways'"),
+    ('trot', {'cmd_vel_profile': '/nonexistent/profile.yaml'}, '/nonexistent/profile.yaml'),
+    ('trot', {'cmd_vel_timeout': -1.0}, 'parameter cmd_vel_timeout: out of range Min: 0.0'),
 ])
 def test_bad_parameters_are_one_line_errors(tmp_path, exe, values, words):
     package = 'quad_bg_sim' if exe == 'sim' else 'quad_gait'

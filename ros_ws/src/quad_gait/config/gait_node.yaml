@@ -25,3 +25,14 @@ gait:
     # Data files; '' = the package's config/gaits.yaml and config/servo.yaml.
     gait_file: ''
     servo_file: ''
+    # Steering (quad_gait/steering.py, docs/model.md §10). 'auto': the heading loop closes with
+    # the first cmd_vel (or the profile's first segment); 'on': from the start, at the thesis
+    # stride until a command comes; 'off': never (the yaw rate is still fed back).
+    heading_hold: auto
+    # s of wall-clock time: a cmd_vel older than this brings the robot to rest; 0 = never.
+    cmd_vel_timeout: 0.5
+    # Take cmd_vel as geometry_msgs/TwistStamped instead of geometry_msgs/Twist.
+    cmd_vel_stamped: false
+    # A velocity profile (segments {t, vx, wz}, config/cmd_vel_*.yaml) played on the
+    # simulation clock instead of cmd_vel; '' = none. A lockstep run then repeats exactly.
+    cmd_vel_profile: ''

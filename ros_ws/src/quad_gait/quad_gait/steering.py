@@ -303,6 +303,11 @@ class Steering:
         g2 = s * accel0 + 2.0 * ds * rate0 + dds * excursion
         return g, g1 * w, g2 * (w * w) + g1 * dw
 
+    @property
+    def next_boundary(self) -> float:
+        """The phase of the next step boundary (where the targets change next)."""
+        return self._next
+
     def strides(self) -> tuple[float, float]:
         """Return the left and right stride targets of the current step."""
         return self._s1

@@ -102,6 +102,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--set', nargs='+', default=[], metavar='NAME=VALUE',
                    help='override plant parameters')
     p.add_argument('--mirrored', action='store_true', help='exchange left and right legs')
+    p.add_argument('--cmd-vel', metavar='PROFILE.yaml',
+                   help='steer the gait node with a velocity profile played on the simulation '
+                        'clock (quad_gait config/cmd_vel_*.yaml)')
+    p.add_argument('--heading-hold', nargs='?', const='on', default='auto',
+                   choices=('auto', 'on', 'off'),
+                   help="the gait node's heading loop (auto: on with the first command)")
     p.add_argument('--domain', type=int, help='ROS_DOMAIN_ID (default: the environment variable, '
                    f'else {PROJECT_DOMAIN})')
     p.add_argument('--timeout', type=float, default=None,
@@ -246,6 +252,12 @@ def _bringup(args: argparse.Namespace) -> int:
         gait_argv += _param('gait', gait_name)
     if args.mirrored:
         gait_argv += _param('mirrored', True)
+    if args.cmd_vel:
+        from quad_gait.velocity_profile import load_profile
+        load_profile(args.cmd_vel)                     # a bad profile: one line, before starting
+        gait_argv += _param('cmd_vel_profile', str(Path(args.cmd_vel).resolve()))
+    if args.heading_hold != 'auto':
+        gait_argv += _param('heading_hold', args.heading_hold)
 
     timeout = args.timeout or (120.0 + args.duration * (5.0 if args.rtf == 0 else
                                                         2.0 / args.rtf))

@@ -45,7 +45,8 @@ Published topics (relative names; rate = ``publish_rate``, 500 Hz by default, un
   robot with no TF tree.
 - ``sim_info`` (std_msgs/String, transient local, once): JSON of the run's settings: model,
   parameter tables and values, physics step, control (publish) period, integration method, so a
-  bag carries what ``compare`` needs to flag runs whose parameters differ.
+  bag carries what ``compare`` needs to flag runs whose parameters differ; the link lengths and
+  hip positions (m), from which the gait node's steering derives its envelope.
 - ``robot_description`` (std_msgs/String, transient local, once): URDF of the model
   (quad_bg_sim/urdf.py).
 
@@ -386,7 +387,9 @@ class SimNode(Node):
             'parameters': dict(model.parameters), 'physics_step_s': s.physics_step,
             'control_period_s': s.substeps * s.physics_step, 'method': s.method,
             'body_mass_kg': model.parameters.get('M_b'),
-            'gravity': model.parameters.get('g', 9.81)})))
+            'gravity': model.parameters.get('g', 9.81),
+            'link_lengths': dict(model.link_lengths),
+            'hips': {leg: list(h) for leg, h in model.hips.items()}})))
         self._state_publishers = [p for p in (self.pub_clock, self.pub_joints, self.pub_odom,
                                               self.pub_contacts, self.pub_power,
                                               self.pub_energy) if p is not None]

@@ -15,6 +15,18 @@ Topics (names relative, so namespaces and remapping work):
   like the state: the schedule's reference angle (``position``, rad) and rate (``velocity``,
   rad/s); ``effort`` empty.
 
+- subscribes ``cmd_vel`` (geometry_msgs/Twist, or TwistStamped with ``cmd_vel_stamped``):
+  ``linear.x`` forward speed, m/s, and ``angular.z`` yaw rate, rad/s, for the steering
+  (quad_gait/steering.py); until the first one arrives the gait is the thesis schedule, bit for
+  bit. A command older than ``cmd_vel_timeout`` brings the robot to rest.
+- subscribes ``odom`` (nav_msgs/Odometry): the body pose the steering's loops read, and
+  ``sim_info`` (the link lengths and hips its envelope is derived from).
+- publishes ``steering`` (std_msgs/Float64MultiArray, labelled like ``motor_currents``), at
+  every command and step boundary once steering: ``vx_commanded``, ``wz_commanded`` (as
+  received), ``vx_clamped``, ``wz_clamped`` (what the envelope lets through), ``vx_achieved``,
+  ``wz_achieved`` (odometry over the last step), ``stride_left``, ``stride_right``,
+  ``frequency``, ``heading_hold`` (0 or 1).
+
 The schedule is evaluated at the state's stamp minus ``start_delay``, so the gait follows the
 simulation clock whatever the real-time factor. Stopping this node leaves the simulator safe:
 its watchdog zeroes the currents when the commands stop.
@@ -24,7 +36,10 @@ import gc
 import json
 import math
 import sys
+import time
 
+from geometry_msgs.msg import Twist, TwistStamped
+from nav_msgs.msg import Odometry
 import numpy as np
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -41,6 +56,8 @@ from quad_gait.node_support import (declare_parameters, ExecutorThread, fail, in
                                     TopicPump)
 from quad_gait.protocol import labelled_array, labelled_layout_dims, stamp_ns
 from quad_gait.servo import load_servo
+from quad_gait.steering import HEADING_HOLD_MODES, no_slip_speed
+from quad_gait.velocity_profile import load_profile, ProfilePlayer
 
 DEFAULTS_FILE = 'gait_node.yaml'
 NODE_NAME = 'gait'
@@ -62,7 +79,17 @@ SPECS = (
     ParameterSpec('mirrored', 'bool', 'exchange left and right legs'),
     ParameterSpec('gait_file', 'string', "gaits YAML file; '' = the package's"),
     ParameterSpec('servo_file', 'string', "servo YAML file; '' = the package's"),
+    ParameterSpec('heading_hold', 'string',
+                  "heading loop: 'auto' (on from the first command), 'on' or 'off'"),
+    ParameterSpec('cmd_vel_timeout', 'double',
+                  'a cmd_vel older than this (s, wall clock) brings the robot to rest; 0 = never',
+                  0.0, 1e6),
+    ParameterSpec('cmd_vel_stamped', 'bool', 'cmd_vel is geometry_msgs/TwistStamped'),
+    ParameterSpec('cmd_vel_profile', 'string',
+                  "velocity profile YAML played on the simulation clock; '' = cmd_vel"),
 )
+STEERING_LABELS = ('vx_commanded', 'wz_commanded', 'vx_clamped', 'wz_clamped', 'vx_achieved',
+                   'wz_achieved', 'stride_left', 'stride_right', 'frequency', 'heading_hold')
 
 
 class GaitNode(Node):
@@ -87,6 +114,23 @@ class GaitNode(Node):
         period = p['step_period'] or gait.period
         self.controller = GaitController(gait, build, period, p['start_delay'])
         self.model = model
+        if p['heading_hold'] not in HEADING_HOLD_MODES:
+            modes = ', '.join(HEADING_HOLD_MODES)
+            raise ValueError(f'parameter heading_hold: expected one of {modes}, got '
+                             f"{p['heading_hold']!r}")
+        self.heading_mode = p['heading_hold']
+        self.cmd_vel_timeout = p['cmd_vel_timeout']
+        self._profile = (ProfilePlayer(load_profile(p['cmd_vel_profile']))
+                         if p['cmd_vel_profile'] else None)
+        # Written by the executor thread, read by the pump's: one reference each, swapped whole.
+        self._pending: tuple[float, float] | None = None
+        self._geometry: dict | None = None
+        self._odom: list[tuple[int, tuple[float, float, float]]] = []
+        self._command_wall: float | None = None
+        self._received = (math.nan, math.nan)
+        self._resting = False
+        self._boundary = None
+        self._last_t = -math.inf
         self._last_warning: dict[str, float] = {}
         # Warnings held back by the throttle: since the last one logged, and in total.
         self._held_back: dict[str, int] = {}
@@ -105,10 +149,18 @@ class GaitNode(Node):
             'step_period_s': period, 'start_delay_s': p['start_delay'],
             'natural_frequency': p['natural_frequency'], 'damping_ratio': p['damping_ratio'],
             'current_limit': p['current_limit']})))
-        # One state per publish tick (500-1000/s): a TopicPump serves it, not the executor.
-        self.pump = TopicPump(self, [self.create_subscription(
-            JointState, 'joint_states', self._on_state, qos,
-            callback_group=PumpedCallbackGroup())])
+        self._steering_pub = self.create_publisher(Float64MultiArray, 'steering', 10)
+        self.create_subscription(String, 'sim_info', self._on_sim_info, latched)
+        if self._profile is None:
+            kind = TwistStamped if p['cmd_vel_stamped'] else Twist
+            self.create_subscription(kind, 'cmd_vel', self._on_cmd_vel, 10)
+        # One state per publish tick (500-1000/s): a TopicPump serves it, not the executor;
+        # odom first, so that a state's odometry is read before the state is answered.
+        pumped = PumpedCallbackGroup()
+        self.pump = TopicPump(self, [
+            self.create_subscription(Odometry, 'odom', self._on_odom, qos, callback_group=pumped),
+            self.create_subscription(JointState, 'joint_states', self._on_state, qos,
+                                     callback_group=pumped)])
         self._dims: list[MultiArrayDimension] = []
         self._refused: dict[tuple[str, ...], str] = {}
         self.answered = 0
@@ -164,7 +216,12 @@ class GaitNode(Node):
             return
         stamp = msg.header.stamp
         t = stamp.sec + stamp.nanosec * 1e-9
-        ref, rate, currents = c.command(t, theta, omega)
+        ns = stamp_ns(stamp)
+        body = self._steer(t, ns)
+        ref, rate, currents = c.command(t, theta, omega, body)
+        if c.steering is not None and c.steering.next_boundary != self._boundary:
+            self._boundary = c.steering.next_boundary
+            self._publish_steering(ns)
         self._currents.publish(labelled_array(self._dims, currents, answers_ns=stamp_ns(stamp)))
         refs = JointState()
         refs.header.stamp = stamp
@@ -173,6 +230,105 @@ class GaitNode(Node):
         refs.velocity = rate.tolist()
         self._references.publish(refs)
         self.answered += 1
+
+    # -- steering ---------------------------------------------------------------------------
+    def _on_sim_info(self, msg: String) -> None:
+        try:
+            info = json.loads(msg.data)
+            self._geometry = {'link_lengths': dict(info['link_lengths']),
+                              'hips': {k: tuple(v) for k, v in info['hips'].items()}}
+        except (ValueError, KeyError, TypeError, AttributeError):
+            self._warn('sim_info', 'sim_info: no link_lengths and hips in it: no steering')
+
+    def _on_odom(self, msg: Odometry) -> None:
+        q = msg.pose.pose.orientation
+        yaw = math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
+        pose = (msg.pose.pose.position.x, msg.pose.pose.position.y, yaw)
+        if all(map(math.isfinite, pose)):
+            self._odom = (self._odom + [(stamp_ns(msg.header.stamp), pose)])[-8:]
+
+    def _on_cmd_vel(self, msg) -> None:
+        twist = msg.twist if isinstance(msg, TwistStamped) else msg
+        vx, wz = twist.linear.x, twist.angular.z
+        for name, value in (('linear.x', vx), ('angular.z', wz)):
+            if not math.isfinite(value):
+                self._warn('cmd_vel', f'cmd_vel: {name} = {value!r} is not finite: ignored')
+                return
+        self._received = (vx, wz)
+        self._pending = (vx, wz)
+        self._command_wall = time.monotonic()
+
+    def _attach(self) -> bool:
+        c = self.controller
+        if c.steering is not None:
+            return True
+        if self._geometry is None or not c.joints:
+            return False
+        lengths, hips = self._geometry['link_lengths'], self._geometry['hips']
+        try:
+            speed = no_slip_speed(c.gait, c.joints, lengths)
+        except KeyError as exc:
+            self._warn('sim_info', f'sim_info: no link length for joint {exc}: no steering')
+            return False
+        c.steer(speed, max((abs(h[1]) for h in hips.values()), default=0.0))
+        c.steering.hold_heading(self.heading_mode == 'on')
+        self.get_logger().info(f'steering: {c.steering.envelope.describe()}')
+        return True
+
+    def _steer(self, t: float, ns: int):
+        """Apply what came in since the last state; return the body pose for the steering."""
+        if t < self._last_t and self.controller.steering is not None:
+            # The simulator was reset (its clock starts again): so does the steering, as it
+            # would at start-up, and the profile plays again.
+            self.controller.steering = None
+            self._boundary = None
+            if self._profile is not None:
+                self._profile = ProfilePlayer(self._profile.segments)
+            elif math.isfinite(self._received[0]):             # a command was received
+                self._pending = self._received
+        self._last_t = t
+        command = self._pending
+        if self._profile is not None:
+            segment = self._profile.due(t)
+            if segment is not None:
+                command = self._received = (segment.vx, segment.wz)
+        elif (command is None and self.cmd_vel_timeout > 0 and self._command_wall is not None
+              and not self._resting
+              and time.monotonic() - self._command_wall > self.cmd_vel_timeout):
+            command, self._resting = (0.0, 0.0), True
+            self._warn('timeout', f'cmd_vel: none for {self.cmd_vel_timeout:g} s: coming to rest')
+        if command is not None and self._attach():
+            self._pending = None
+            if command != (0.0, 0.0) or self._profile is not None:
+                self._resting = False
+            steering = self.controller.steering
+            if self.heading_mode == 'auto' and not steering.heading_hold:
+                steering.hold_heading()
+            clamped = steering.set_command(*command)
+            if clamped:
+                self._warn('clamped', 'cmd_vel: ' + '; '.join(clamped) + ': clamped')
+            self._publish_steering(ns)
+        elif command is not None and self._geometry is None:
+            self._warn('no_info', 'cmd_vel: no sim_info yet (link lengths): held')
+        elif self.heading_mode == 'on':
+            self._attach()
+        odom = self._odom
+        pose = None
+        for stamp, value in odom:
+            if stamp <= ns:
+                pose = value
+        return pose
+
+    def _publish_steering(self, ns: int) -> None:
+        steering = self.controller.steering
+        if steering is None or not steering.active:
+            return
+        status = steering.status()
+        values = [*self._received, *steering.command, status['vx_achieved'],
+                  status['wz_achieved'], status['stride_left'], status['stride_right'],
+                  status['frequency'], status['heading_hold']]
+        self._steering_pub.publish(labelled_array(labelled_layout_dims(STEERING_LABELS),
+                                                  np.array(values, dtype=float), ns))
 
 
 def _servo_joints(model: str, servo_file: str | None) -> tuple[str, ...]:
