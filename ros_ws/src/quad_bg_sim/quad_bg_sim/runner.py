@@ -373,6 +373,8 @@ class _Tracking:
             self.steering.hold_heading()
         self.player = ProfilePlayer(config.cmd_vel or ())
         self.clamped: list[str] = []
+        # The command in force from each time on, after clamping: [t, vx, wz].
+        self.commands: list[list[float]] = []
         self._sq = np.zeros(2)
         self._n = 0
         self._moving = np.zeros(2)      # sum of achieved and commanded vx while vx > 0
@@ -382,6 +384,7 @@ class _Tracking:
         if segment is not None:
             for phrase in self.steering.set_command(segment.vx, segment.wz):
                 self.clamped.append(f'segment at {segment.t:g} s: {phrase}')
+            self.commands.append([t, *self.steering.command])
 
     def add(self, body: np.ndarray) -> None:
         if not self.steering.active:
@@ -402,5 +405,6 @@ class _Tracking:
                 'wz_rms_radps': math.sqrt(self._sq[1] / n),
                 'vx_mean_ratio': ratio, 'final_pose': {'x_m': x, 'y_m': y, 'heading_rad': psi},
                 'heading_hold': self.steering.heading_hold, 'clamped': self.clamped,
+                'commands': self.commands,
                 'envelope': {'no_slip_speed_mps': env.nominal_speed, 'vx_max_mps': env.vx_max,
                              'wz_max_radps': env.wz_max}}

@@ -105,3 +105,18 @@ def test_commands_outside_the_envelope_are_clamped_and_reported():
     assert len(clamped) == 2 and clamped[0].startswith('segment at 0 s: linear.x 50 m/s')
     assert 'angular.z 5 rad/s' in clamped[1]
     assert np.isfinite(record.body).all()
+
+
+def test_the_commanded_path_is_the_arc_of_the_command_and_is_plotted(tmp_path):
+    from quad_bg_sim.analysis.plots import commanded_path, plot_tracking
+    record, metrics = _run(duration=4.0, segments=(Segment(0.0, 0.3, 0.1),))
+    commands = metrics['cmd_vel_tracking']['commands']
+    assert commands == [[0.0, 0.3, 0.1]]
+    vx, wz, x, y = commanded_path(record, commands)
+    assert set(vx) == {0.3} and set(wz) == {0.1}
+    # The arc of radius 3 m from the origin, heading 0: (R sin wt, R (1 - cos wt)).
+    t = record.t[-1]
+    assert x[-1] == pytest.approx(3.0 * math.sin(0.1 * t), abs=2e-3)
+    assert y[-1] == pytest.approx(3.0 * (1 - math.cos(0.1 * t)), abs=2e-3)
+    path = plot_tracking(record, commands, tmp_path / 'tracking.png')
+    assert path.stat().st_size > 10_000

@@ -128,8 +128,29 @@ class Envelope:
     wz_max: float
     turning: bool
 
+    def clamp(self, vx: float, wz: float) -> tuple[tuple[float, float], list[str]]:
+        """
+        Return the command inside the envelope and the fields that were outside it.
+
+        :raises ValueError: a non-finite field (named).
+        """
+        for name, value in (('linear.x', vx), ('angular.z', wz)):
+            if not math.isfinite(value):
+                raise ValueError(f'{name} = {value!r} is not finite')
+        clamped = []
+        cvx = min(max(vx, 0.0), self.vx_max)
+        if cvx != vx:
+            clamped.append(f'linear.x {vx:g} m/s outside 0 .. {self.vx_max:.3f}')
+        cwz = min(max(wz, -self.wz_max), self.wz_max) if cvx > 0.0 else 0.0
+        if cwz != wz:
+            clamped.append(f'angular.z {wz:g} rad/s: this model cannot turn' if not self.turning
+                           else f'angular.z {wz:g} rad/s: no turning in place (a side cannot '
+                           'step backwards)' if cvx <= 0.0
+                           else f'angular.z {wz:g} rad/s outside ±{self.wz_max:.3f}')
+        return (cvx, cwz), clamped
+
     def describe(self) -> str:
-        """One line for the logs."""
+        """Return one line for the logs."""
         turn = f', yaw rate up to ±{self.wz_max:.3f} rad/s' if self.turning else ', no turning'
         return (f'no-slip speed {self.nominal_speed:.3f} m/s at the thesis stride; commands '
                 f'vx 0 .. {self.vx_max:.3f} m/s{turn}')
@@ -191,25 +212,8 @@ class Steering:
 
     # -- commands -----------------------------------------------------------------------------
     def clamp(self, vx: float, wz: float) -> tuple[tuple[float, float], list[str]]:
-        """
-        Return the command inside the envelope and the fields that were outside it.
-
-        :raises ValueError: a non-finite field (named).
-        """
-        for name, value in (('linear.x', vx), ('angular.z', wz)):
-            if not math.isfinite(value):
-                raise ValueError(f'{name} = {value!r} is not finite')
-        env, clamped = self.envelope, []
-        cvx = min(max(vx, 0.0), env.vx_max)
-        if cvx != vx:
-            clamped.append(f'linear.x {vx:g} m/s outside 0 .. {env.vx_max:.3f}')
-        cwz = min(max(wz, -env.wz_max), env.wz_max) if cvx > 0.0 else 0.0
-        if cwz != wz:
-            clamped.append(f'angular.z {wz:g} rad/s: this model cannot turn' if not env.turning
-                           else f'angular.z {wz:g} rad/s: no turning in place (a side cannot '
-                           'step backwards)' if cvx <= 0.0
-                           else f'angular.z {wz:g} rad/s outside ±{env.wz_max:.3f}')
-        return (cvx, cwz), clamped
+        """Return the command inside the envelope (see :meth:`Envelope.clamp`)."""
+        return self.envelope.clamp(vx, wz)
 
     def set_command(self, vx: float, wz: float) -> list[str]:
         """

@@ -1,6 +1,7 @@
 """``simulate``: run a model and its gait offline (no DDS) and print the run's metrics."""
 
 import json
+from pathlib import Path
 import sys
 
 from .common import check_writable, guarded, OneLineParser, parse_assignments
@@ -30,7 +31,9 @@ def _parser() -> OneLineParser:
                    help='override single parameters')
     p.add_argument('--mirrored', action='store_true', help='exchange left and right legs')
     p.add_argument('--json', action='store_true', help='print one JSON object')
-    p.add_argument('--plot', metavar='FILE.png', help='plot link angles with their references')
+    p.add_argument('--plot', metavar='FILE.png',
+                   help='plot link angles with their references (and, steered, FILE_tracking.png:'
+                        ' commanded against achieved speed, yaw rate and path)')
     p.add_argument('--quiet', action='store_true', help='no progress on stderr')
     p.add_argument('--cmd-vel', metavar='PROFILE.yaml',
                    help='steer the gait with a velocity profile: a list of {t, vx, wz} segments '
@@ -82,8 +85,13 @@ def main(argv: list[str] | None = None) -> int:
             print(f'simulate: note: the run record keeps the first {args.record_duration:g} s'
                   ' (--record-duration); the metrics cover the whole run', file=sys.stderr)
         if args.plot:
-            from ..analysis.plots import plot_joint_angles
+            from ..analysis.plots import plot_joint_angles, plot_tracking
             metrics['plot'] = str(plot_joint_angles(record, args.plot))
+            if 'cmd_vel_tracking' in metrics:
+                stem = Path(args.plot)
+                metrics['tracking_plot'] = str(plot_tracking(
+                    record, metrics['cmd_vel_tracking']['commands'],
+                    stem.with_name(stem.stem + '_tracking' + stem.suffix)))
         if args.json:
             print(json.dumps(metrics))
         else:
