@@ -100,3 +100,31 @@ def test_cmd_vel_steers_is_clamped_refuses_nan_and_times_out(tmp_path):
         probe.close()
     assert 'clamped' in gait_log and 'linear.x 99 m/s outside 0 .. ' in gait_log
     assert 'Traceback' not in gait_log and 'Traceback' not in sim.log.read_text()
+
+
+def test_cmd_vel_as_twist_stamped_under_the_parameter(tmp_path):
+    from geometry_msgs.msg import TwistStamped
+    domain = 66
+    probe = Probe(domain, {'steering': Float64MultiArray})
+    sim = NodeProcess(executable('quad_bg_sim', 'sim') + params(
+        model='quad', real_time_factor=1.0, wait_for_commands=True), domain,
+        tmp_path / 'sim.log')
+    gait = NodeProcess(executable('quad_gait', 'trot') + params(cmd_vel_stamped=True,
+                                                                heading_hold='off'),
+                       domain, tmp_path / 'gait.log')
+    try:
+        with processes(sim, gait):
+            sim.wait_for_log('clock running', 90)
+            publisher = probe.publisher('cmd_vel', TwistStamped)
+            wait_until(lambda: publisher.get_subscription_count() > 0, 20, 'cmd_vel subscriber')
+            end = time.monotonic() + 20
+            while time.monotonic() < end and not probe.received['steering']:
+                msg = TwistStamped()
+                msg.twist.linear.x = 0.2
+                publisher.publish(msg)
+                time.sleep(0.1)
+            assert probe.received['steering'], 'no steering status within 20 s'
+            status = _status(probe.received['steering'][-1][1])
+    finally:
+        probe.close()
+    assert status['vx_clamped'] == 0.2 and status['heading_hold'] == 0.0

@@ -47,6 +47,8 @@ _TYPES = {
     'integer': (Parameter.Type.INTEGER, ParameterType.PARAMETER_INTEGER),
     'double_array': (Parameter.Type.DOUBLE_ARRAY, ParameterType.PARAMETER_DOUBLE_ARRAY),
     'string_array': (Parameter.Type.STRING_ARRAY, ParameterType.PARAMETER_STRING_ARRAY),
+    # A word such as on/off/auto: YAML (and so `-p name:=off`) reads on and off as booleans.
+    'mode': (Parameter.Type.STRING, ParameterType.PARAMETER_NOT_SET),
 }
 
 
@@ -56,8 +58,8 @@ class ParameterSpec:
     One node parameter.
 
     :param name: parameter name.
-    :param kind: ``double``, ``integer``, ``string``, ``bool``, ``double_array`` or
-        ``string_array``.
+    :param kind: ``double``, ``integer``, ``string``, ``bool``, ``double_array``,
+        ``string_array`` or ``mode`` (a word; ``on``/``off`` given as YAML booleans count).
     :param description: what it is, with its unit.
     :param low: lowest value of a number (None: unbounded).
     :param high: highest value of a number (None: unbounded).
@@ -74,7 +76,8 @@ class ParameterSpec:
     def descriptor(self) -> ParameterDescriptor:
         """Build the ParameterDescriptor rclpy enforces (type, description, range)."""
         d = ParameterDescriptor(name=self.name, type=_TYPES[self.kind][1],
-                                description=self.description)
+                                description=self.description,
+                                dynamic_typing=self.kind == 'mode')
         if self.kind == 'double' and (self.low is not None or self.high is not None):
             d.floating_point_range = [FloatingPointRange(
                 from_value=-sys.float_info.max if self.low is None else float(self.low),
@@ -137,8 +140,17 @@ def declare_parameters(node: Node, specs: Sequence[ParameterSpec],
             raise ValueError(f'parameter {spec.name}: {reason}') from None
         except ParameterException as exc:
             raise ValueError(f'parameter {spec.name}: {exc}') from None
-        values[spec.name] = param.value
+        values[spec.name] = _mode(spec.name, param.value) if spec.kind == 'mode' else param.value
     return values
+
+
+def _mode(name: str, value: Any) -> str:
+    # on/off arrive as booleans from YAML; any other word as itself.
+    if isinstance(value, bool):
+        return 'on' if value else 'off'
+    if not isinstance(value, str):
+        raise ValueError(f'parameter {name}: expected a word, got {value!r}')
+    return value
 
 
 class ExecutorThread:

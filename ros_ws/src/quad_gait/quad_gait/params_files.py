@@ -104,6 +104,9 @@ def _type_problem(kind: str, value: Any) -> str | None:
     elif kind == 'string':
         if not isinstance(value, str):
             return f'expected a string, got {value!r} (quote it)'
+    elif kind == 'mode':
+        if not isinstance(value, (str, bool)):
+            return f'expected a word, got {value!r}'
     elif kind == 'double_array':
         if not isinstance(value, list) or not value or not all(
                 isinstance(v, float) for v in value):

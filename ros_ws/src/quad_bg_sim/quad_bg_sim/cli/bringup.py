@@ -35,7 +35,7 @@ from typing import Any, Sequence
 
 from quad_gait.gaits import mirror_name, resolve_gait
 
-from ..cli.common import guarded, parse_assignments
+from ..cli.common import add_steering_arguments, guarded, parse_assignments
 from ..models import build_model, MODELS
 
 # The project's DDS domain (the Makefile's too), used when the environment sets none.
@@ -102,12 +102,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--set', nargs='+', default=[], metavar='NAME=VALUE',
                    help='override plant parameters')
     p.add_argument('--mirrored', action='store_true', help='exchange left and right legs')
-    p.add_argument('--cmd-vel', metavar='PROFILE.yaml',
-                   help='steer the gait node with a velocity profile played on the simulation '
-                        'clock (quad_gait config/cmd_vel_*.yaml)')
-    p.add_argument('--heading-hold', nargs='?', const='on', default='auto',
-                   choices=('auto', 'on', 'off'),
-                   help="the gait node's heading loop (auto: on with the first command)")
+    add_steering_arguments(p, 'the gait node')
     p.add_argument('--domain', type=int, help='ROS_DOMAIN_ID (default: the environment variable, '
                    f'else {PROJECT_DOMAIN})')
     p.add_argument('--timeout', type=float, default=None,

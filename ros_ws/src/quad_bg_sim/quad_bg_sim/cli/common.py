@@ -81,3 +81,18 @@ def check_writable(path: str | os.PathLike, what: str) -> Path:
     except OSError as exc:
         raise ValueError(f'{what}: cannot write {p} ({exc.strerror or exc})') from None
     return p
+
+
+def add_steering_arguments(parser: argparse.ArgumentParser, who: str) -> None:
+    """
+    Add ``--cmd-vel PROFILE.yaml`` and ``--heading-hold [auto|on|off]`` (quad_gait.steering).
+
+    :param who: what plays the profile, for the help (``the gait``, ``the gait node``).
+    """
+    parser.add_argument('--cmd-vel', metavar='PROFILE.yaml',
+                        help=f'steer {who} with a velocity profile of {{t, vx, wz}} segments '
+                             'on the simulation clock (quad_gait config/cmd_vel_*.yaml)')
+    parser.add_argument('--heading-hold', nargs='?', const='on', default='auto',
+                        choices=('auto', 'on', 'off'),
+                        help='the heading loop: walk straight along the start line, or turn as '
+                             'commanded (auto: on with --cmd-vel; the flag alone: on)')

@@ -4,7 +4,8 @@ import json
 from pathlib import Path
 import sys
 
-from .common import check_writable, guarded, OneLineParser, parse_assignments
+from .common import (add_steering_arguments, check_writable, guarded, OneLineParser,
+                     parse_assignments)
 from ..bondgraph.integrate import DEFAULT_METHOD, METHODS
 from ..models import MODELS
 from ..runner import accuracy_warning, run_streamed, RunConfig
@@ -35,13 +36,7 @@ def _parser() -> OneLineParser:
                    help='plot link angles with their references (and, steered, FILE_tracking.png:'
                         ' commanded against achieved speed, yaw rate and path)')
     p.add_argument('--quiet', action='store_true', help='no progress on stderr')
-    p.add_argument('--cmd-vel', metavar='PROFILE.yaml',
-                   help='steer the gait with a velocity profile: a list of {t, vx, wz} segments '
-                        '(quad_gait config/cmd_vel_*.yaml)')
-    p.add_argument('--heading-hold', nargs='?', const='on', default='auto',
-                   choices=('auto', 'on', 'off'),
-                   help='close the heading loop: walk straight along the start line, or turn '
-                        'as commanded (auto: on with --cmd-vel; alone: on)')
+    add_steering_arguments(p, 'the gait')
     p.add_argument('--record-duration', type=float, default=RECORD_DURATION, metavar='S',
                    help='simulated seconds kept in the run record for the plot; the metrics '
                         f'cover the whole run ({RECORD_DURATION:g})')

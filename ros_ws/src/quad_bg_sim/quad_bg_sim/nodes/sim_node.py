@@ -158,7 +158,8 @@ SPECS = (
                   'and until joint_states has this many subscribers (gait node, recorder, ...)',
                   0, 100),
     ParameterSpec('wait_for_all_topics', 'bool',
-                  'and until every state topic has a subscriber (a recorder records them all)'),
+                  'and until every state topic has a subscriber (a recorder records them all; '
+                  'odom one more per gait node)'),
     ParameterSpec('watchdog_timeout', 'double',
                   'no valid command for this long (wall or sim time) -> zero currents, s',
                   1e-3, 60.0),
@@ -378,6 +379,7 @@ class SimNode(Node):
             subscriptions.append(self.create_subscription(
                 JointState, 'joint_references', self._on_reference, command_qos,
                 callback_group=pumped))
+        self.sub_commands = subscriptions[0]
         self.pump = TopicPump(self, subscriptions, admit={subscriptions[0]: self._admit_command})
         self.create_service(Trigger, 'reset', self._on_reset)
         self.create_service(SetBool, 'pause', self._on_pause)
@@ -708,8 +710,14 @@ class SimNode(Node):
         s = self.settings
         return ((self.gate.has_command or not s.wait_for_commands)
                 and self.pub_joints.get_subscription_count() >= s.wait_for_subscribers
-                and (not s.wait_for_all_topics
-                     or all(p.get_subscription_count() > 0 for p in self._state_publishers)))
+                and (not s.wait_for_all_topics or self._every_topic_recorded()))
+
+    def _every_topic_recorded(self) -> bool:
+        # Every state topic has a subscriber (the recorder's); odom one more per gait node
+        # (a publisher of motor_currents), which reads it for its steering.
+        gait_nodes = self.sub_commands.get_publisher_count()
+        return all(p.get_subscription_count() > (gait_nodes if p is self.pub_odom else 0)
+                   for p in self._state_publishers)
 
     def _integrator_failed(self, ns: int, failure: str) -> None:
         self.stats['integrator_failures'] += 1

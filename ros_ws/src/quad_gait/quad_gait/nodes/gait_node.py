@@ -79,7 +79,7 @@ SPECS = (
     ParameterSpec('mirrored', 'bool', 'exchange left and right legs'),
     ParameterSpec('gait_file', 'string', "gaits YAML file; '' = the package's"),
     ParameterSpec('servo_file', 'string', "servo YAML file; '' = the package's"),
-    ParameterSpec('heading_hold', 'string',
+    ParameterSpec('heading_hold', 'mode',
                   "heading loop: 'auto' (on from the first command), 'on' or 'off'"),
     ParameterSpec('cmd_vel_timeout', 'double',
                   'a cmd_vel older than this (s, wall clock) brings the robot to rest; 0 = never',
@@ -155,7 +155,9 @@ class GaitNode(Node):
             kind = TwistStamped if p['cmd_vel_stamped'] else Twist
             self.create_subscription(kind, 'cmd_vel', self._on_cmd_vel, 10)
         # One state per publish tick (500-1000/s): a TopicPump serves it, not the executor;
-        # odom first, so that a state's odometry is read before the state is answered.
+        # odom first, so that a state's odometry is read before the state is answered. (Not
+        # dropped unread while unused: the pump pauses after dropping, which would delay the
+        # answers.)
         pumped = PumpedCallbackGroup()
         self.pump = TopicPump(self, [
             self.create_subscription(Odometry, 'odom', self._on_odom, qos, callback_group=pumped),
