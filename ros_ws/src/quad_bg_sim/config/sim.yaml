@@ -31,8 +31,9 @@ sim:
     # recorder: bringup --record sets 2) ...
     wait_for_subscribers: 0
     # ... and, when true, until every state topic (clock, joint_states, odom, foot_contacts,
-    # motor_power, energy) has a subscriber: bringup --record sets it, so that the bag holds
-    # every topic from the run's first state.
+    # motor_power, energy) has a subscriber, odom one more per gait node (a publisher of
+    # motor_currents: it reads odom for its steering): bringup --record sets it, so that the
+    # bag holds every topic from the run's first state.
     wait_for_all_topics: false
     # s. No valid motor_currents for this long (wall or simulation time, whichever first) ->
     # currents zero (one warning), back to normal (one info) when commands resume.
