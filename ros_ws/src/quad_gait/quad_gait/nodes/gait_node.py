@@ -35,6 +35,7 @@ its watchdog zeroes the currents when the commands stop.
 import gc
 import json
 import math
+import struct
 import sys
 import time
 
@@ -45,6 +46,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 
@@ -60,6 +62,8 @@ from quad_gait.steering import HEADING_HOLD_MODES, no_slip_speed
 from quad_gait.velocity_profile import load_profile, ProfilePlayer
 
 DEFAULTS_FILE = 'gait_node.yaml'
+# builtin_interfaces/Time at the start of a std_msgs/Header: sec int32, nanosec uint32.
+_STAMP, _STAMP_BE = struct.Struct('<iI'), struct.Struct('>iI')
 NODE_NAME = 'gait'
 # Seconds between two warnings about the same kind of bad joint_states.
 WARN_PERIOD = 5.0
@@ -125,7 +129,7 @@ class GaitNode(Node):
         # Written by the executor thread, read by the pump's: one reference each, swapped whole.
         self._pending: tuple[float, float] | None = None
         self._geometry: dict | None = None
-        self._odom: list[tuple[int, tuple[float, float, float]]] = []
+        self._odom: list[tuple[int, bytes]] = []     # the latest odometry, serialized
         self._command_wall: float | None = None
         self._received = (math.nan, math.nan)
         self._resting = False
@@ -155,12 +159,12 @@ class GaitNode(Node):
             kind = TwistStamped if p['cmd_vel_stamped'] else Twist
             self.create_subscription(kind, 'cmd_vel', self._on_cmd_vel, 10)
         # One state per publish tick (500-1000/s): a TopicPump serves it, not the executor;
-        # odom first, so that a state's odometry is read before the state is answered. (Not
-        # dropped unread while unused: the pump pauses after dropping, which would delay the
-        # answers.)
+        # odom first, so that a state's odometry is read before the state is answered; taken
+        # serialized (a few us) and deserialized only for the state the steering reads.
         pumped = PumpedCallbackGroup()
         self.pump = TopicPump(self, [
-            self.create_subscription(Odometry, 'odom', self._on_odom, qos, callback_group=pumped),
+            self.create_subscription(Odometry, 'odom', self._on_odom, qos, callback_group=pumped,
+                                     raw=True),
             self.create_subscription(JointState, 'joint_states', self._on_state, qos,
                                      callback_group=pumped)])
         self._dims: list[MultiArrayDimension] = []
@@ -242,12 +246,28 @@ class GaitNode(Node):
         except (ValueError, KeyError, TypeError, AttributeError):
             self._warn('sim_info', 'sim_info: no link_lengths and hips in it: no steering')
 
-    def _on_odom(self, msg: Odometry) -> None:
+    def _on_odom(self, data: bytes) -> None:
+        # The stamp is the CDR message's first field (after the 4-byte encapsulation header,
+        # whose second byte says the byte order).
+        try:
+            sec, nanosec = (_STAMP if data[1] == 1 else _STAMP_BE).unpack_from(data, 4)
+        except (struct.error, IndexError):
+            return
+        self._odom = (self._odom + [(sec * 1_000_000_000 + nanosec, data)])[-8:]
+
+    def _pose(self, ns: int) -> tuple[float, float, float] | None:
+        """Return the body pose of the latest odometry at or before the state ``ns``."""
+        chosen = None
+        for stamp, data in self._odom:
+            if stamp <= ns:
+                chosen = data
+        if chosen is None:
+            return None
+        msg = deserialize_message(chosen, Odometry)
         q = msg.pose.pose.orientation
         yaw = math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
         pose = (msg.pose.pose.position.x, msg.pose.pose.position.y, yaw)
-        if all(map(math.isfinite, pose)):
-            self._odom = (self._odom + [(stamp_ns(msg.header.stamp), pose)])[-8:]
+        return pose if all(map(math.isfinite, pose)) else None
 
     def _on_cmd_vel(self, msg) -> None:
         twist = msg.twist if isinstance(msg, TwistStamped) else msg
@@ -314,12 +334,8 @@ class GaitNode(Node):
             self._warn('no_info', 'cmd_vel: no sim_info yet (link lengths): held')
         elif self.heading_mode == 'on':
             self._attach()
-        odom = self._odom
-        pose = None
-        for stamp, value in odom:
-            if stamp <= ns:
-                pose = value
-        return pose
+        steering = self.controller.steering
+        return self._pose(ns) if steering is not None and steering.active else None
 
     def _publish_steering(self, ns: int) -> None:
         steering = self.controller.steering
