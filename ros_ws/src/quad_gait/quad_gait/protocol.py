@@ -14,6 +14,8 @@ the ``joint_states`` message the command answers. That is how the simulator tell
 command from a fresh one and, in lockstep, the answer it waits for.
 """
 
+import math
+import struct
 from typing import Iterable, Sequence
 
 from builtin_interfaces.msg import Time
@@ -37,6 +39,29 @@ def stamp(ns: int) -> Time:
 def stamp_ns(time_msg: Time) -> int:
     """Integer nanoseconds of a ``builtin_interfaces/Time``."""
     return int(time_msg.sec) * 1_000_000_000 + int(time_msg.nanosec)
+
+
+def cdr_byte_order(data: bytes) -> str:
+    """Return the struct byte order of serialized CDR: its header's 0x0001 is little-endian."""
+    return '<' if len(data) > 1 and data[1] & 1 else '>'
+
+
+def cdr_stamp_ns(data: bytes) -> int | None:
+    """
+    Return the stamp (ns) of a serialized message whose first field is a Header or a Time.
+
+    Read without deserializing: sec (int32) and nanosec (uint32) follow the 4-byte CDR
+    encapsulation header. None for bytes too short to hold one.
+    """
+    if len(data) < 12:
+        return None
+    sec, nanosec = struct.unpack_from(cdr_byte_order(data) + 'iI', data, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
+def yaw_of(q) -> float:
+    """Return the heading (rad, about z) of a geometry_msgs/Quaternion (the odometry's)."""
+    return math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
 
 
 def stamp_label(ns: int) -> str:

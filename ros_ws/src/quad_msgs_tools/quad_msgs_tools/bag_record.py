@@ -26,7 +26,7 @@ from mcap_ros2.decoder import DecoderFactory
 import numpy as np
 
 from quad_bg_sim.analysis.run_record import RunRecord
-from quad_gait.protocol import parse_stamp_label, read_labelled, stamp_ns
+from quad_gait.protocol import parse_stamp_label, read_labelled, stamp_ns, yaw_of
 from quad_msgs_tools.errors import BagError
 from quad_msgs_tools.reader import BagReader
 
@@ -64,10 +64,6 @@ def _decoders(reader: BagReader) -> dict[str, Any]:
 def _topic(reader: BagReader, name: str, namespace: str) -> str | None:
     full = f"{namespace.rstrip('/')}/{name}" if namespace else f'/{name}'
     return full if full in reader.topics else None
-
-
-def _yaw(q: Any) -> float:
-    return math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
 
 
 def record_from_bag(path: str | Path, namespace: str = '',
@@ -124,7 +120,7 @@ def record_from_bag(path: str | Path, namespace: str = '',
             i = index_of.get(stamp_ns(msg.header.stamp))
             if i is not None:
                 p, tw = msg.pose.pose, msg.twist.twist
-                body[i] = [p.position.x, p.position.y, _yaw(p.orientation), tw.linear.x,
+                body[i] = [p.position.x, p.position.y, yaw_of(p.orientation), tw.linear.x,
                            tw.linear.y, tw.angular.z]
         body[:, 2] = np.unwrap(body[:, 2])
     sample_of = _StateIndex(index_of, [log for log, _ in states])

@@ -13,7 +13,7 @@ and where.
 import struct
 from typing import Callable
 
-from quad_gait.protocol import parse_stamp_label
+from quad_gait.protocol import cdr_byte_order, cdr_stamp_ns, parse_stamp_label
 
 # Types whose first field is a std_msgs/Header or a builtin_interfaces/Time: stamp at offset 0.
 _STAMPED_FIRST = ('rosgraph_msgs/msg/Clock',)
@@ -24,21 +24,9 @@ _KEPT_AT_START = 16
 _MAX_KEPT = 10_000
 
 
-def _endian(data: bytes) -> str:
-    # The encapsulation header: 0x0001 little-endian CDR, 0x0000 big-endian.
-    return '<' if len(data) > 1 and data[1] & 1 else '>'
-
-
-def _time_first(data: bytes) -> int | None:
-    if len(data) < 12:
-        return None
-    sec, nsec = struct.unpack_from(_endian(data) + 'iI', data, 4)
-    return sec * 1_000_000_000 + nsec
-
-
 def _stamp_label(data: bytes) -> int | None:
     # MultiArrayLayout: sequence<MultiArrayDimension{string label, uint32 size, stride}>.
-    e = _endian(data)
+    e = cdr_byte_order(data)
     try:
         (n,) = struct.unpack_from(e + 'I', data, 4)
         pos = 8
@@ -67,13 +55,13 @@ def stamp_reader(type_name: str, definition: str = '') -> Callable[[bytes], int 
         type that carries none.
     """
     if type_name in _STAMPED_FIRST:
-        return _time_first
+        return cdr_stamp_ns
     if type_name in _LABELLED:
         return _stamp_label
     for line in definition.splitlines():
         line = line.split('#', 1)[0].strip()
         if line:
-            return _time_first if line.split()[0] in ('std_msgs/Header', 'Header') else None
+            return cdr_stamp_ns if line.split()[0] in ('std_msgs/Header', 'Header') else None
     return None
 
 

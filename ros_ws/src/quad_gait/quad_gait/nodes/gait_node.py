@@ -35,7 +35,6 @@ its watchdog zeroes the currents when the commands stop.
 import gc
 import json
 import math
-import struct
 import sys
 import time
 
@@ -56,14 +55,13 @@ from quad_gait.gaits import resolve_gait
 from quad_gait.node_support import (declare_parameters, ExecutorThread, fail, init_ros,
                                     node_defaults, ParameterSpec, PumpedCallbackGroup,
                                     TopicPump)
-from quad_gait.protocol import labelled_array, labelled_layout_dims, stamp_ns
+from quad_gait.protocol import (cdr_stamp_ns, labelled_array, labelled_layout_dims, stamp_ns,
+                                yaw_of)
 from quad_gait.servo import load_servo
 from quad_gait.steering import HEADING_HOLD_MODES, no_slip_speed
 from quad_gait.velocity_profile import load_profile, ProfilePlayer
 
 DEFAULTS_FILE = 'gait_node.yaml'
-# builtin_interfaces/Time at the start of a std_msgs/Header: sec int32, nanosec uint32.
-_STAMP, _STAMP_BE = struct.Struct('<iI'), struct.Struct('>iI')
 NODE_NAME = 'gait'
 # Seconds between two warnings about the same kind of bad joint_states.
 WARN_PERIOD = 5.0
@@ -247,13 +245,9 @@ class GaitNode(Node):
             self._warn('sim_info', 'sim_info: no link_lengths and hips in it: no steering')
 
     def _on_odom(self, data: bytes) -> None:
-        # The stamp is the CDR message's first field (after the 4-byte encapsulation header,
-        # whose second byte says the byte order).
-        try:
-            sec, nanosec = (_STAMP if data[1] == 1 else _STAMP_BE).unpack_from(data, 4)
-        except (struct.error, IndexError):
-            return
-        self._odom = (self._odom + [(sec * 1_000_000_000 + nanosec, data)])[-8:]
+        ns = cdr_stamp_ns(data)
+        if ns is not None:
+            self._odom = (self._odom + [(ns, data)])[-8:]
 
     def _pose(self, ns: int) -> tuple[float, float, float] | None:
         """Return the body pose of the latest odometry at or before the state ``ns``."""
@@ -264,9 +258,8 @@ class GaitNode(Node):
         if chosen is None:
             return None
         msg = deserialize_message(chosen, Odometry)
-        q = msg.pose.pose.orientation
-        yaw = math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
-        pose = (msg.pose.pose.position.x, msg.pose.pose.position.y, yaw)
+        pose = (msg.pose.pose.position.x, msg.pose.pose.position.y,
+                yaw_of(msg.pose.pose.orientation))
         return pose if all(map(math.isfinite, pose)) else None
 
     def _on_cmd_vel(self, msg) -> None:
