@@ -57,3 +57,32 @@ def test_loop_passes():
 def test_bad_options(options, message):
     with pytest.raises(BagError, match=message):
         options.check()
+
+
+# -- one clock and --remap ------------------------------------------------------------------
+def test_plan_plays_the_recorded_clock_when_the_bag_has_one():
+    from quad_msgs_tools.playback import plan_topics
+    plan = plan_topics(['/clock', '/odom'], None, 'auto', 100.0, {})
+    assert (plan.clock, plan.topics) == ('recorded', ['/clock', '/odom'])
+    # --topics without /clock: the player's own clock instead.
+    plan = plan_topics(['/clock', '/odom'], ['/odom'], 'auto', 100.0, {})
+    assert (plan.clock, plan.topics) == ('own', ['/odom'])
+
+
+def test_plan_never_publishes_two_clocks():
+    from quad_msgs_tools.playback import plan_topics
+    assert plan_topics(['/clock', '/odom'], None, 'own', 50.0, {}).topics == ['/odom']
+    assert plan_topics(['/clock', '/odom'], None, 'none', 50.0, {}).topics == ['/odom']
+    assert plan_topics(['/odom'], None, 'auto', 0.0, {}).clock == 'none'
+    plan = plan_topics(['/odom'], None, 'auto', 10.0,
+                       {'/clock': '/replay/clock'})
+    assert (plan.clock, plan.clock_name, plan.names) == ('own', '/replay/clock',
+                                                         {'/odom': '/odom'})
+
+
+def test_remaps_parse_and_name_the_bad_rule():
+    from quad_msgs_tools.playback import parse_remaps
+    assert parse_remaps(['odom:=r1/odom', '/a:=/b']) == {'/odom': '/r1/odom', '/a': '/b'}
+    for bad in ('odom', ':=x', 'a:=', 'a:=b c', 'a/:=b', 'a:=//b'):
+        with pytest.raises(BagError, match='expected FROM:=TO'):
+            parse_remaps([bad])

@@ -1,8 +1,14 @@
 """
-play BAG: republish a bag's topics with the recorded timing, and /clock from recorded time.
+play BAG: republish a bag's topics with the recorded timing, and one /clock of recorded time.
 
 Messages go out serialized, exactly as recorded, with the QoS their publishers offered;
 each at an absolute deadline on the monotonic clock (wall = start + recorded offset / rate).
+
+Exactly one /clock publisher (``--clock``): by default the bag's recorded /clock when the bag
+has one (and ``--topics`` keeps it), else the player's own ticks (``--clock-rate`` per wall
+second, carrying the recorded time they stand for); ``--clock own`` or ``recorded`` forces one,
+``none`` publishes no clock. ``--remap FROM:=TO`` (repeatable) publishes a topic under another
+name (``--remap /clock:=/replay/clock`` moves the clock too).
 """
 
 import sys
@@ -20,7 +26,8 @@ from rosgraph_msgs.msg import Clock
 from quad_msgs_tools.cli._common import ArgumentParser, run_guarded, user_args
 from quad_msgs_tools.config import load_config, PlayConfig
 from quad_msgs_tools.errors import BagError
-from quad_msgs_tools.playback import loop_passes, PlaybackOptions
+from quad_msgs_tools.playback import (CLOCK_MODES, loop_passes, parse_remaps, plan_topics,
+                                      PlaybackOptions, TopicPlan)
 from quad_msgs_tools.qos import offer_for_playback
 from quad_msgs_tools.reader import BagReader
 from quad_msgs_tools.ros_adapters import message_class, to_rclpy
@@ -36,28 +43,31 @@ class BagPlayer(Node):
     Publishes a bag's messages on schedule.
 
     :param reader: the open bag.
-    :param topics: the topics to replay.
-    :param options: rate, offset, loop, clock rate.
+    :param plan: the topics to replay, their published names and the clock.
+    :param options: rate, offset, loop, clock rate (used only for the player's own clock).
     :param depth: publisher history when the bag gives none.
     """
 
-    def __init__(self, reader: BagReader, topics: list[str], options: PlaybackOptions,
+    def __init__(self, reader: BagReader, plan: TopicPlan, options: PlaybackOptions,
                  depth: int) -> None:
         super().__init__('bag_player')
         self._bag_reader = reader
-        self._play_topics = topics
-        self._play_options = options
+        self._play_topics = plan.topics
+        own = plan.clock == 'own'
+        self._play_options = PlaybackOptions(options.rate, options.start_offset_s,
+                                             options.clock_rate_hz if own else 0.0,
+                                             options.loop)
         self._topic_publishers = {}
-        for name in topics:
+        for name in plan.topics:
             info = reader.metadata.topic(name)
             recorded = info.topic_metadata.offered_qos_profiles if info else ()
             qos = to_rclpy(offer_for_playback(recorded, depth))
             self._topic_publishers[name] = self.create_publisher(
-                message_class(reader.topics[name]), name, qos)
+                message_class(reader.topics[name]), plan.names[name], qos)
         # Reliable, so both reliable and best-effort /clock subscribers match.
         self._clock_publisher = self.create_publisher(
-            Clock, '/clock', QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)) \
-            if options.clock_rate_hz > 0 else None
+            Clock, plan.clock_name, QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)) \
+            if own else None
         self.published = 0
 
     def wait_for_subscribers(self, timeout_s: float) -> None:
@@ -138,9 +148,15 @@ def _parser(config: PlayConfig) -> ArgumentParser:
                         help='skip this much of the beginning of the bag')
     parser.add_argument('--topics', nargs='+', metavar='TOPIC',
                         help='replay only these topics')
+    parser.add_argument('--clock', choices=CLOCK_MODES, default='auto',
+                        help="which one /clock to publish: the bag's recorded one, the "
+                        "player's own ticks, or none (default auto: recorded if the bag "
+                        'has /clock, else own)')
     parser.add_argument('--clock-rate', type=float, default=config.clock_rate_hz,
-                        metavar='HZ', help='/clock messages per second (0: none; default: '
-                        '%(default)s)')
+                        metavar='HZ', help="the player's own /clock ticks per wall second "
+                        '(0: none; default: %(default)s)')
+    parser.add_argument('--remap', action='append', default=[], metavar='FROM:=TO',
+                        help='publish topic FROM as TO (repeatable)')
     parser.add_argument('--delay', type=float, default=config.delay_s, metavar='SECONDS',
                         help='wait this long before playing')
     parser.add_argument('--wait-for-subscribers', type=float, default=0.0, metavar='SECONDS',
@@ -161,17 +177,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         options.check()
         if not args.delay >= 0 or not args.wait_for_subscribers >= 0:
             raise BagError('--delay and --wait-for-subscribers must not be negative')
+        remaps = parse_remaps(args.remap)
         reader = BagReader(args.bag)
-        topics = sorted(reader.topics)
-        if args.topics:
-            wanted = [t if t.startswith('/') else '/' + t for t in args.topics]
-            missing = [t for t in wanted if t not in reader.topics]
-            if missing:
-                raise BagError(f'{args.bag}: has no topic {", ".join(missing)}')
-            topics = wanted
-        for name in topics:
+        wanted = [t if t.startswith('/') else '/' + t for t in args.topics or ()]
+        try:
+            plan = plan_topics(reader.topics, wanted or None, args.clock, args.clock_rate,
+                               remaps)
+        except BagError as exc:
+            raise BagError(f'{args.bag}: {exc}' if str(exc).startswith('has no topic')
+                           else str(exc)) from None
+        for name in plan.topics:
             message_class(reader.topics[name])   # unknown types fail before ROS starts
-        prepared.update(reader=reader, topics=topics, options=options, delay=args.delay,
+        prepared.update(reader=reader, plan=plan, options=options, delay=args.delay,
                         wait=args.wait_for_subscribers, depth=play_config.queue_depth)
         return 0
 
@@ -181,8 +198,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     rclpy.init(args=full_argv)
     node = None
     try:
-        node = BagPlayer(prepared['reader'], prepared['topics'], prepared['options'],
+        node = BagPlayer(prepared['reader'], prepared['plan'], prepared['options'],
                          prepared['depth'])
+        plan = prepared['plan']
+        clock = {'recorded': "the bag's recorded /clock", 'none': 'no /clock',
+                 'own': f"the player's own clock at {prepared['options'].clock_rate_hz:g} Hz"}
+        where = f' on {plan.clock_name}' if plan.clock_name != '/clock' else ''
+        print(f'play: {len(plan.topics)} topics, {clock[plan.clock]}{where}', flush=True)
         if prepared['wait']:
             node.wait_for_subscribers(prepared['wait'])
         time.sleep(prepared['delay'])
