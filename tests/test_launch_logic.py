@@ -66,11 +66,11 @@ def test_the_launch_file_builds_where_launch_is_installed():
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     description = module.generate_launch_description()
-    assert {a.name for a in description.get_launch_arguments()} >= {'model', 'namespace',
-                                                                     'record'}
+    names = {a.name for a in description.get_launch_arguments()}
+    assert names >= {'model', 'namespace', 'record'}
 
 
-FAKE_SIM = '''\
+FAKE_SIM = """\
 #!{python}
 # The real simulator for a few seconds of wall time, then stopped, then an error exit.
 import json, os, signal, subprocess, sys, time
@@ -82,7 +82,7 @@ if real.poll() is None:
     real.send_signal(signal.SIGINT)
     real.wait(60)
 sys.exit(3)
-'''
+"""
 
 
 def _alive(pid: int) -> bool:
