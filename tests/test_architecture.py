@@ -44,8 +44,9 @@ PYTHON_KEYS = {
 # The engine's modules (sympy, scipy, the compiled kernels).
 ENGINE = ('quad_bg_sim.bondgraph', 'quad_bg_sim.models', 'quad_bg_sim.plant',
           'quad_bg_sim.runner')
-# From requirements.txt only (no rosdep key): named in a package.xml comment.
-PIP_ONLY = {'mcap', 'mcap_ros2'}
+# From requirements.txt only (no rosdep key): named in a package.xml comment (imageio_ffmpeg
+# and foxglove are optional: animate's .mp4 without a system ffmpeg, live's server).
+PIP_ONLY = {'mcap', 'mcap_ros2', 'imageio_ffmpeg', 'foxglove'}
 
 
 def modules(package: str) -> list[Path]:
@@ -136,3 +137,12 @@ def test_the_gait_core_loads_no_ros():
     loaded = _loaded_by('import quad_gait.gaits, quad_gait.schedule, quad_gait.servo, '
                         'quad_gait.controller')
     assert 'rclpy' not in loaded
+
+
+def test_animate_loads_no_ros_and_no_engine():
+    # A bag is drawn from its markers, a record through quad_bg_sim.geometry: neither needs
+    # rclpy, and only a record without link lengths builds the model (the engine).
+    loaded = _loaded_by('import quad_msgs_tools.cli.animate, quad_msgs_tools.animate, '
+                        'quad_bg_sim.geometry, quad_bg_sim.analysis.run_record')
+    assert not {m for m in loaded if m.split('.')[0] in ('sympy', 'scipy', 'rclpy')
+                or m.startswith(ENGINE)}

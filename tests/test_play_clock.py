@@ -20,7 +20,8 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / 'ros_ws' / 
                        / 'quad_msgs_tools' / 'test'))
 from bagfactory import BagBuilder, joint_state_cdr, SimRecording  # noqa: E402,I100
 
-CLOCK_BAG_DOMAIN, OWN_CLOCK_DOMAIN, REMAP_DOMAIN, ERROR_DOMAIN = 90, 91, 92, 93
+# Bad options end before ROS starts: the error cases share the first domain.
+CLOCK_BAG_DOMAIN, OWN_CLOCK_DOMAIN, REMAP_DOMAIN, ERROR_DOMAIN = 90, 91, 92, 90
 JOINTS = ('hip', 'knee')
 S = 1_000_000_000
 DURATION_S = 4.0

@@ -13,11 +13,13 @@
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <!-- mcap and mcap-ros2-support (PyPI only) come from requirements.txt, like the pinned
-       zstandard and lz4 -->
+       zstandard and lz4; optional, PyPI only: foxglove-sdk (live's WebSocket server) and
+       imageio-ffmpeg (animate's .mp4 where the system has no ffmpeg) -->
   <exec_depend>python3-zstandard</exec_depend>
   <exec_depend>python3-lz4</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>sensor_msgs</test_depend>
   <test_depend>nav_msgs</test_depend>

@@ -30,6 +30,7 @@ setup(
             'info = quad_msgs_tools.cli.info:main',
             'repair = quad_msgs_tools.cli.repair:main',
             'compare = quad_msgs_tools.cli.compare:main',
+            'animate = quad_msgs_tools.cli.animate:main',
         ],
     },
 )

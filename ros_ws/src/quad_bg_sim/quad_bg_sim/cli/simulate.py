@@ -35,6 +35,8 @@ def _parser() -> OneLineParser:
     p.add_argument('--plot', metavar='FILE.png',
                    help='plot link angles with their references (and, steered, FILE_tracking.png:'
                         ' commanded against achieved speed, yaw rate and path)')
+    p.add_argument('--record', metavar='FILE.npz',
+                   help='write the run record (what animate and the plots read)')
     p.add_argument('--quiet', action='store_true', help='no progress on stderr')
     add_steering_arguments(p, 'the gait')
     p.add_argument('--record-duration', type=float, default=RECORD_DURATION, metavar='S',
@@ -49,6 +51,8 @@ def main(argv: list[str] | None = None) -> int:
     def body() -> int:
         if args.plot:
             check_writable(args.plot, '--plot')
+        if args.record:
+            check_writable(args.record, '--record')
         profile = None
         if args.cmd_vel:
             from quad_gait.velocity_profile import load_profile
@@ -87,6 +91,9 @@ def main(argv: list[str] | None = None) -> int:
                 metrics['tracking_plot'] = str(plot_tracking(
                     record, metrics['cmd_vel_tracking']['commands'],
                     stem.with_name(stem.stem + '_tracking' + stem.suffix)))
+        if args.record:
+            from ..analysis.run_record import save_record
+            metrics['record'] = str(save_record(record, args.record))
         if args.json:
             print(json.dumps(metrics))
         else:
