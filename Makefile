@@ -38,6 +38,8 @@ $(INSTALL_STAMP): $(STAMP) $(SRC)
 
 # The main job: the real-time node graph (simulator, trot gait node, recorder) for 10 s of trot.
 DEMO := demo_$(shell date +%Y%m%d_%H%M%S)
+# The animation of the demo run: 10 frames per simulated second at 480 px (about 4 s to render).
+DEMO_ANIMATE ?= --fps 10 --width 480
 demo: build apt
 	@mkdir -p out
 	$(ENV) ros_ws/install/quad_bg_sim/lib/quad_bg_sim/bringup --model quad --gait trot \
@@ -46,8 +48,11 @@ demo: build apt
 	  print("trot: %.3f m in %g s, lateral drift %.1e m, electrical energy %.2f MJ" % ( \
 	  m["distance_x_m"], m["duration_s"], m["drift_y_m"], m["energy_J"]["positive"] / 1e6))' \
 	  out/$(DEMO).json
+	@$(ENV) ros_ws/install/quad_msgs_tools/lib/quad_msgs_tools/animate bags/$(DEMO) \
+	  --out out/$(DEMO)/robot.gif $(DEMO_ANIMATE) > /dev/null
 	@echo 'metrics: out/$(DEMO).json'
 	@echo 'plots:   out/$(DEMO)/joint_angles.png, body_x.png, path.png'
+	@echo 'robot:   out/$(DEMO)/robot.gif (animate: the run from the bag'"'"'s robot_markers)'
 	@echo 'bag:     bags/$(DEMO)/ (quad_msgs_tools info / play / compare read it)'
 
 test: build apt

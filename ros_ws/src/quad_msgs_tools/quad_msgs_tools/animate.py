@@ -328,6 +328,7 @@ def render(frames: Frames, out: Path, fps: float = 20.0, speed: float = 1.0,
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
+    from matplotlib.collections import LineCollection
     from matplotlib.patches import Polygon
 
     check_output(out)
@@ -349,19 +350,34 @@ def render(frames: Frames, out: Path, fps: float = 20.0, speed: float = 1.0,
     z_top = float(np.max(all_points[:, :, 2])) + 0.15
     y_span = float(np.max(np.abs(all_points[:, :, 1] - frames.centre[:1, 1]))) + 0.3
     artists = []
+    # No tick labels (laid out anew for every frame, they took most of the time): the ground
+    # carries a mark every 0.5 m and a label every metre, the top view a 0.5 m grid.
+    lo = float(np.min(all_points[:, :, 0])) - half
+    hi = float(np.max(all_points[:, :, 0])) + half
+    marks = np.arange(math.floor(lo * 2) / 2, hi + 0.5, 0.5)
     for ax, (h, v) in zip(axes, views):
         ax.set_aspect('equal', adjustable='box')
-        ax.set_xlabel('x (m)', fontsize=8)
-        ax.set_ylabel('z (m)' if v == 2 else 'y (m)', fontsize=8)
-        ax.tick_params(labelsize=7)
-        ax.grid(True, linewidth=0.4, alpha=0.5)
+        ax.set_xticks([])
+        ax.set_yticks([])
         if v == 2:
             ax.axhline(0.0, color='#6b4f2a', linewidth=1.5)
+            ax.add_collection(LineCollection(
+                [[(m, 0.0), (m, -0.05 if m % 1 == 0 else -0.025)] for m in marks],
+                colors='#6b4f2a', linewidths=1.0))
+            for m in marks[marks % 1 == 0]:
+                ax.text(m, -0.06, f'{m:g} m', ha='center', va='top', fontsize=7, clip_on=True)
+        else:
+            cy = float(frames.centre[0, 1])
+            ys = np.arange(math.floor((cy - y_span) * 2) / 2, cy + y_span + 0.5, 0.5)
+            ax.add_collection(LineCollection(
+                [[(m, ys[0]), (m, ys[-1])] for m in marks]
+                + [[(marks[0], y), (marks[-1], y)] for y in ys],
+                colors='#dddddd', linewidths=0.6, zorder=0))
         body = Polygon(np.zeros((4, 2)), closed=True, facecolor=_BODY, edgecolor='#555555',
                        alpha=0.8)
         ax.add_patch(body)
-        links = [ax.plot([], [], color=_LINK, linewidth=2.5, solid_capstyle='round')[0]
-                 for _ in range(frames.segments.shape[1])]
+        links = LineCollection([], colors=_LINK, linewidths=2.5, capstyle='round')
+        ax.add_collection(links)
         feet = ax.scatter(np.zeros(frames.feet.shape[1]), np.zeros(frames.feet.shape[1]),
                           s=30, zorder=3)
         artists.append((ax, h, v, body, links, feet))
@@ -377,13 +393,12 @@ def render(frames: Frames, out: Path, fps: float = 20.0, speed: float = 1.0,
             cx, cy = float(frames.centre[k, 0]), float(frames.centre[k, 1])
             for ax, h, v, body, links, feet in artists:
                 body.set_xy(_hull(frames.body[k][:, [h, v]]))
-                for line, seg in zip(links, frames.segments[k]):
-                    line.set_data(seg[:, h], seg[:, v])
+                links.set_segments(frames.segments[k][:, :, [h, v]])
                 feet.set_offsets(frames.feet[k][:, [h, v]])
                 feet.set_color([_STANCE if s else _SWING for s in frames.stance[k]])
                 ax.set_xlim(cx - half, cx + half)
                 if v == 2:
-                    ax.set_ylim(-0.05, z_top)
+                    ax.set_ylim(-0.16, z_top)
                 else:
                     ax.set_ylim(cy - y_span, cy + y_span)
             label.set_text(f't = {frames.t[k]:6.2f} s    distance = '
