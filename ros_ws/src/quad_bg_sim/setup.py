@@ -15,6 +15,8 @@ setup(
         ('share/' + package_name + '/config', glob('config/*.yaml')),
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
         ('share/' + package_name + '/config/graphs', glob('config/graphs/*.yaml')),
+        ('share/' + package_name + '/rviz', glob('config/rviz/*.rviz')),
+        ('share/' + package_name + '/foxglove', glob('config/foxglove/*.json')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
