@@ -27,7 +27,7 @@ ALLOWED = {
 ROS_ADAPTERS = {
     'quad_gait': {'node_support.py', 'nodes/gait_node.py'},
     'quad_bg_sim': {'nodes/sim_node.py'},
-    'quad_msgs_tools': {'ros_adapters.py', 'cli/record.py', 'cli/play.py'},
+    'quad_msgs_tools': {'ros_adapters.py', 'cli/record.py', 'cli/play.py', 'cli/live.py'},
 }
 # The one module of each package that builds ROS messages (besides the ROS adapters).
 MESSAGE_BUILDERS = {

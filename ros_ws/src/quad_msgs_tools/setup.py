@@ -31,6 +31,7 @@ setup(
             'repair = quad_msgs_tools.cli.repair:main',
             'compare = quad_msgs_tools.cli.compare:main',
             'animate = quad_msgs_tools.cli.animate:main',
+            'live = quad_msgs_tools.cli.live:main',
         ],
     },
 )
