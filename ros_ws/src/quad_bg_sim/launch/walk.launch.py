@@ -38,6 +38,7 @@ def generate_launch_description() -> LaunchDescription:
     model = LaunchConfiguration('model')
     gait = LaunchConfiguration('gait')
     record = LaunchConfiguration('record')
+    namespace = LaunchConfiguration('namespace')
     sim = Node(package='quad_bg_sim', executable='sim', name='sim', output='screen',
                parameters=[{'model': model, 'initial_gait': gait,
                             'real_time_factor': LaunchConfiguration('real_time_factor'),
@@ -51,8 +52,8 @@ def generate_launch_description() -> LaunchDescription:
     return LaunchDescription([
         *(DeclareLaunchArgument(name, default_value=default, description=text)
           for name, default, text in ARGUMENTS),
-        GroupAction([PushRosNamespace(LaunchConfiguration('namespace')),
-                     sim, gait_node, recorder]),
+        GroupAction([PushRosNamespace(namespace, condition=IfCondition(
+            PythonExpression(["'", namespace, "' != ''"]))), sim, gait_node, recorder]),
         # The simulator's exit ends the launch: nothing keeps running a robot that is gone.
         RegisterEventHandler(OnProcessExit(target_action=sim, on_exit=[
             LogInfo(msg='the simulator exited: shutting the launch down'),
