@@ -168,3 +168,26 @@ def _tiny_record(path):
         stored=np.zeros(n), residual=np.zeros(n),
         meta={'link_lengths': {'leg_link1': 0.3, 'leg_link2': 0.3}, 'hips': {'leg': [0, 0]}})
     save_record(record, path)
+
+
+def test_mp4_without_ffmpeg_says_how_to_get_it(tmp_path):
+    import importlib.util
+    import shutil
+    if shutil.which('ffmpeg') or importlib.util.find_spec('imageio_ffmpeg'):
+        pytest.skip('ffmpeg is available here')
+    good = string_bag(tmp_path / 'good', times=(1,), text='x')
+    result = animate(good, '--out', tmp_path / 'x.mp4')
+    assert result.returncode == 2 and result.stderr.count('\n') == 1, result.stderr
+    assert 'writing .mp4 needs ffmpeg: apt-get install ffmpeg' in result.stderr
+
+
+@pytest.mark.dds
+@pytest.mark.slow
+def test_a_run_renders_to_mp4_where_ffmpeg_is(run, tmp_path):
+    import shutil
+    if not shutil.which('ffmpeg'):
+        pytest.skip('no ffmpeg here (the GIF tests cover the drawing)')
+    out = tmp_path / 'run.mp4'
+    result = animate(run['record'], '--out', out, '--fps', '10', '--width', '320')
+    assert result.returncode == 0, result.stderr
+    assert out.stat().st_size > 1000 and json.loads(result.stdout)['frames'] == 16

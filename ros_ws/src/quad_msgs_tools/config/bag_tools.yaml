@@ -20,7 +20,8 @@ record:
   bags_root: bags
 play:
   rate: 1.0
-  # Publish rosgraph_msgs/Clock on /clock this often (wall time); 0 disables it.
+  # The player's own rosgraph_msgs/Clock ticks on /clock, this often (wall time); 0 disables
+  # them. Used when the bag has no recorded /clock (or --clock own): play never publishes both.
   clock_rate_hz: 100.0
   # Wait this long after creating the publishers before the first message, so that
   # subscribers have discovered them.
