@@ -59,3 +59,15 @@ sim:
     record_file: ''
     # s of simulation time kept in the run record (500 samples/s); later samples are dropped.
     record_duration: 600.0
+    # TF on the global /tf and /tf_static: 'all' = odom -> base_link and every link frame (the
+    # URDF's), 'odom' = odom -> base_link only (a robot_state_publisher draws the links from
+    # joint_states and robot_description), 'none'.
+    publish_tf: all
+    # Hz of simulation time of /tf (and one with every robot_markers); 0 = with every state.
+    tf_rate: 100.0
+    # Prepended to every TF frame and URDF link name; 'auto' = from the namespace (/robot1 ->
+    # 'robot1/', the root namespace -> ''), '' = no prefix.
+    frame_prefix: auto
+    # Publish the global /clock. With several simulators on one domain exactly one publishes it
+    # (the others get publish_clock:=false).
+    publish_clock: true

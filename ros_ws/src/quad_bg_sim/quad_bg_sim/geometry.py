@@ -4,6 +4,7 @@ The robot's geometry from a model and its link angles: leg chains, knee and foot
 Pure numpy (no message packages): the URDF and the markers draw the robot from it.
 """
 
+from dataclasses import dataclass
 import math
 from typing import Sequence, TYPE_CHECKING
 
@@ -91,3 +92,69 @@ def robot_points(model: 'Model', pose: np.ndarray, theta: np.ndarray,
                                 hips[leg][2] + points[:, 1]])
         out[leg] = origin + body @ r.T
     return out
+
+
+BASE_LINK = 'base_link'
+ODOM = 'odom'
+
+
+@dataclass(frozen=True)
+class FrameJoint:
+    """
+    One joint of the robot's frame tree (the URDF's joints, the TF transforms).
+
+    :param name: joint name (URDF; ``joint_states`` names the revolute ones).
+    :param parent: parent link (frame) name, without any frame prefix.
+    :param child: child link (frame) name.
+    :param origin: the child's origin in the parent frame, m.
+    :param kind: ``revolute`` (turns the child by the link's absolute angle θ about −y),
+        ``upright`` (turns it back by −θ, a mimic joint of multiplier −1) or ``fixed``.
+    :param index: index in ``model.joints`` of the angle θ (None for ``fixed``).
+    """
+
+    name: str
+    parent: str
+    child: str
+    origin: tuple[float, float, float]
+    kind: str
+    index: int | None = None
+
+
+def frame_tree(model: 'Model') -> list[FrameJoint]:
+    """
+    Return the joints of the robot's tree, parents before children.
+
+    Per leg: ``base_link`` → ``<joint>`` (revolute at the hip; the link's frame, the link along
+    its −z), then below every link but the last ``<joint>`` → ``<joint>_upright`` (at the
+    link's end, turning back to the body's orientation, so the next revolute joint takes the
+    next absolute angle), and after the last ``<joint>`` → ``<leg>_foot`` (fixed, at the end).
+    """
+    joints = []
+    hips = hips_3d(model)
+    for leg, idx in leg_chains(model).items():
+        parent, origin = BASE_LINK, tuple(float(v) for v in hips[leg])
+        for k, i in enumerate(idx):
+            name = model.joints[i]
+            end = (0.0, 0.0, -float(model.link_lengths[name]))
+            joints.append(FrameJoint(name, parent, name, origin, 'revolute', i))
+            if k + 1 < len(idx):
+                upright = f'{name}_upright'
+                joints.append(FrameJoint(upright, name, upright, end, 'upright', i))
+                parent, origin = upright, (0.0, 0.0, 0.0)
+            else:
+                joints.append(FrameJoint(f'{leg}_foot', name, f'{leg}_foot', end, 'fixed'))
+    return joints
+
+
+def joint_quaternion(angle: float) -> tuple[float, float, float, float]:
+    """Return the rotation (w, x, y, z) of a joint turned by ``angle`` about its −y axis."""
+    half = 0.5 * float(angle)
+    return (math.cos(half), 0.0, -math.sin(half), 0.0)
+
+
+def joint_angle(joint: FrameJoint, theta: Sequence[float]) -> float:
+    """Return the angle of a revolute or upright joint for the link angles ``theta``."""
+    if joint.index is None:
+        return 0.0
+    angle = float(theta[joint.index])
+    return angle if joint.kind == 'revolute' else -angle

@@ -8,17 +8,19 @@ labelled arrays follow :mod:`quad_gait.protocol`.
 import math
 from typing import Sequence
 
-from geometry_msgs.msg import Point
+from geometry_msgs.msg import Point, TransformStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA, MultiArrayDimension, String
+from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import Marker, MarkerArray
 
 from quad_gait.protocol import labelled_array, stamp, stamp_label
 
-from .geometry import hips_3d, robot_points, rotation
+from .geometry import (BASE_LINK, frame_tree, hips_3d, joint_angle, joint_quaternion, ODOM,
+                       robot_points, rotation)
 from .models import Model
 from .observation import Observation
 
@@ -65,17 +67,45 @@ def read_joint_state(msg: JointState, names: Sequence[str]) -> tuple[np.ndarray,
     return theta, omega
 
 
-def odometry_msg(ns: int, pose: np.ndarray, twist: np.ndarray) -> Odometry:
+# Odometry variances. A simulator's odometry is its ground truth: a DOF the model has is exact
+# (a tiny variance, kept positive so a filter can invert it); one a planar model does not have
+# (z, roll, pitch and their rates) is fixed by the model, not measured: a huge variance says
+# "ignore", the convention of planar odometry (docs/model.md, "Frames").
+EXACT_VARIANCE = 1e-12
+UNMODELLED_VARIANCE = 1e6
+
+
+def odometry_covariance(spatial: bool) -> list[float]:
+    """
+    Return the 6x6 row-major covariance of odom's pose and of its twist (the same diagonal).
+
+    Order x, y, z, roll, pitch, yaw; the planar models lack z, roll and pitch.
+    """
+    diag = [EXACT_VARIANCE] * 6 if spatial else [
+        EXACT_VARIANCE, EXACT_VARIANCE, UNMODELLED_VARIANCE, UNMODELLED_VARIANCE,
+        UNMODELLED_VARIANCE, EXACT_VARIANCE]
+    cov = [0.0] * 36
+    for i, v in enumerate(diag):
+        cov[7 * i] = v
+    return cov
+
+
+def odometry_msg(ns: int, pose: np.ndarray, twist: np.ndarray, prefix: str = '',
+                 spatial: bool = True) -> Odometry:
     """
     Build the ``nav_msgs/Odometry`` of the body: pose in ``odom``, twist in ``base_link``.
 
-    :param pose: x, y, z [m] and the orientation quaternion w, x, y, z; shape (7,).
+    :param pose: x, y, z [m] (base_link's origin, planar models: at their drawing height) and
+        the orientation quaternion w, x, y, z; shape (7,).
     :param twist: body-frame linear [m/s] and angular [rad/s] velocity; shape (6,).
+    :param prefix: the frame prefix (``robot1/``).
+    :param spatial: whether the model has all six DOFs (see :func:`odometry_covariance`).
     """
     msg = Odometry()
     msg.header.stamp = stamp(ns)
-    msg.header.frame_id = 'odom'
-    msg.child_frame_id = 'base_link'
+    msg.header.frame_id = prefix + ODOM
+    msg.child_frame_id = prefix + BASE_LINK
+    msg.pose.covariance = msg.twist.covariance = odometry_covariance(spatial)
     p = msg.pose.pose
     p.position.x, p.position.y, p.position.z = (float(v) for v in pose[:3])
     q = p.orientation
@@ -138,15 +168,22 @@ class StateMessages:
     :param legs: leg names of ``foot_contacts`` (empty: no such topic).
     :param axes: the model's traction axes.
     :param power_names: the plant's power groups (``energy`` labels).
+    :param lift: height added to the pose's z on ``odom``: the planar models' hip height (see
+        :func:`quad_bg_sim.geometry.hip_height`), 0 for the 3D model.
+    :param prefix: the TF frame prefix of ``odom``'s frames (``robot1/``).
+    :param spatial: whether the model has all six DOFs (odom's covariances).
     """
 
     def __init__(self, joints: Sequence[str], legs: Sequence[str], axes: Sequence[str],
-                 power_names: Sequence[str]) -> None:
+                 power_names: Sequence[str], lift: float = 0.0, prefix: str = '',
+                 spatial: bool = True) -> None:
         self.clock = Clock()
         self.joint_states = JointState(name=list(joints))
+        self.lift = float(lift)
         self.odom = Odometry()
-        self.odom.header.frame_id = 'odom'
-        self.odom.child_frame_id = 'base_link'
+        self.odom.header.frame_id = prefix + ODOM
+        self.odom.child_frame_id = prefix + BASE_LINK
+        self.odom.pose.covariance = self.odom.twist.covariance = odometry_covariance(spatial)
         self.foot_contacts = labelled_array(contact_labels(legs, axes),
                                             [0.0] * 5 * len(legs)) if legs else None
         self.motor_power = labelled_array(joints, [0.0] * len(joints))
@@ -167,6 +204,7 @@ class StateMessages:
         od.header.stamp = t
         p, q, tw = od.pose.pose.position, od.pose.pose.orientation, od.twist.twist
         p.x, p.y, p.z, q.w, q.x, q.y, q.z = obs.pose.tolist()
+        p.z += self.lift
         (tw.linear.x, tw.linear.y, tw.linear.z,
          tw.angular.x, tw.angular.y, tw.angular.z) = obs.twist.tolist()
         if self.foot_contacts is not None:
@@ -202,11 +240,13 @@ class MarkerBuilder:
     :param model: the model drawn.
     :param lift: height added to the body pose, m: the planar models' hip height (see
         :func:`hip_height`), 0 for the 3D model, whose pose has its own height.
+    :param prefix: the TF frame prefix (the markers are in ``<prefix>odom``).
     """
 
-    def __init__(self, model: Model, lift: float) -> None:
+    def __init__(self, model: Model, lift: float, prefix: str = '') -> None:
         self.model = model
         self.lift = float(lift)
+        self.frame = prefix + ODOM
         hips = hips_3d(model)
         xs = [h[0] for h in hips.values()]
         ys = [h[1] for h in hips.values()]
@@ -219,17 +259,17 @@ class MarkerBuilder:
         pose = obs.pose
         r = rotation(pose[3:7])
         centre = np.asarray(pose[:3]) + np.array([0.0, 0.0, self.lift]) + r @ self.centre
-        body = self._marker(ns, 'body', Marker.CUBE)
+        body = self._marker(ns, 'body', Marker.CUBE, self.frame)
         body.pose.position.x, body.pose.position.y, body.pose.position.z = (
             float(v) for v in centre)
         q = body.pose.orientation
         q.w, q.x, q.y, q.z = (float(v) for v in pose[3:7])
         body.scale.x, body.scale.y, body.scale.z = self.size
         body.color = _GREY
-        links = self._marker(ns, 'links', Marker.LINE_LIST)
+        links = self._marker(ns, 'links', Marker.LINE_LIST, self.frame)
         links.scale.x = 0.03
         links.color = _LINK
-        feet = self._marker(ns, 'feet', Marker.SPHERE_LIST)
+        feet = self._marker(ns, 'feet', Marker.SPHERE_LIST, self.frame)
         feet.scale.x = feet.scale.y = feet.scale.z = 0.07
         feet.color = _STANCE
         stance = dict(zip(self.model.legs, obs.stance)) if len(obs.stance) else {}
@@ -242,13 +282,78 @@ class MarkerBuilder:
         return MarkerArray(markers=[body, links, feet])
 
     @staticmethod
-    def _marker(ns: int, name: str, kind: int) -> Marker:
+    def _marker(ns: int, name: str, kind: int, frame: str) -> Marker:
         m = Marker()
         m.header.stamp = stamp(ns)
-        m.header.frame_id = 'odom'
+        m.header.frame_id = frame
         m.ns = name
         m.id = 0
         m.type = kind
         m.action = Marker.ADD
         m.pose.orientation.w = 1.0
         return m
+
+
+def _transform(parent: str, child: str, xyz: Sequence[float]) -> TransformStamped:
+    t = TransformStamped()
+    t.header.frame_id = parent
+    t.child_frame_id = child
+    tr = t.transform.translation
+    tr.x, tr.y, tr.z = (float(v) for v in xyz)
+    t.transform.rotation.w = 1.0
+    return t
+
+
+class TransformMessages:
+    """
+    The robot's TF: ``/tf`` (odom → base_link and every moving link) and ``/tf_static``.
+
+    The frames are :func:`quad_bg_sim.geometry.frame_tree`'s, the URDF's links
+    (quad_bg_sim/urdf.py), so RViz's RobotModel and TF displays need no other node, and a
+    robot_state_publisher fed with ``joint_states`` and ``robot_description`` computes the
+    same link transforms (this class then publishes odom → base_link only: ``links`` False).
+    Moving joints (revolute, upright) go on ``/tf`` at every fill; fixed ones (the feet) on
+    ``/tf_static``, as robot_state_publisher does.
+
+    :param model: the model.
+    :param lift: height added to the pose (as on ``odom``): base_link's origin is odom's pose.
+    :param prefix: prepended to every frame name.
+    :param links: whether the link frames are published too (else odom → base_link only).
+    """
+
+    def __init__(self, model: Model, lift: float = 0.0, prefix: str = '',
+                 links: bool = True) -> None:
+        self.lift = float(lift)
+        tree = frame_tree(model)
+        self.moving = [j for j in tree if j.kind != 'fixed'] if links else []
+        self.fixed = [j for j in tree if j.kind == 'fixed'] if links else []
+        self.base = _transform(prefix + ODOM, prefix + BASE_LINK, (0.0, 0.0, 0.0))
+        self._joints = [_transform(prefix + j.parent, prefix + j.child, j.origin)
+                        for j in self.moving]
+        self.tf = TFMessage(transforms=[self.base] + self._joints)
+        self._static = [_transform(prefix + j.parent, prefix + j.child, j.origin)
+                        for j in self.fixed]
+
+    def fill(self, obs: Observation) -> TFMessage:
+        """Write the transforms of ``obs`` into the ``/tf`` message and return it."""
+        t = stamp(obs.ns)
+        b = self.base
+        b.header.stamp = t
+        tr, q = b.transform.translation, b.transform.rotation
+        tr.x, tr.y, tr.z, q.w, q.x, q.y, q.z = obs.pose.tolist()
+        tr.z += self.lift
+        theta = obs.theta
+        for joint, msg in zip(self.moving, self._joints):
+            msg.header.stamp = t
+            w, _, y, _ = joint_quaternion(joint_angle(joint, theta))
+            q = msg.transform.rotation
+            q.w, q.y = w, y
+        return self.tf
+
+    def static(self, ns: int = 0) -> TFMessage | None:
+        """Return the ``/tf_static`` message stamped ``ns`` (None: no fixed frame)."""
+        if not self._static:
+            return None
+        for msg in self._static:
+            msg.header.stamp = stamp(ns)
+        return TFMessage(transforms=self._static)

@@ -7,12 +7,14 @@ while a URDF joint turns its child relative to its parent; so below every link b
 ``<joint>_upright`` joint mimics the link's joint with multiplier −1, which turns the next frame
 back to the body's orientation, and the next link's joint then takes the absolute angle. A
 ``robot_state_publisher`` fed with ``joint_states`` therefore draws the legs as the simulator
-has them. Joint axes are −y: a positive angle swings the link forward (+x).
+has them. Joint axes are −y: a positive angle swings the link forward (+x). The tree is
+:func:`quad_bg_sim.geometry.frame_tree`'s, which the simulator's own TF also carries, so either
+source gives the same frames.
 """
 
 from xml.sax.saxutils import quoteattr
 
-from .geometry import hips_3d, leg_chains
+from .geometry import BASE_LINK, frame_tree, FrameJoint, hips_3d
 from .models import Model
 
 _LINK_RADIUS = 0.02
@@ -34,29 +36,35 @@ def _box(name: str, size: tuple[float, float, float], material: str) -> list[str
             '  </link>']
 
 
-def _revolute(name: str, parent: str, child: str, xyz: tuple[float, float, float],
-              mimic: str | None = None) -> list[str]:
-    x, y, z = (_f(v) for v in xyz)
-    lines = [f'  <joint name={quoteattr(name)} type="revolute">',
-             f'    <parent link={quoteattr(parent)}/>',
-             f'    <child link={quoteattr(child)}/>',
-             f'    <origin xyz="{x} {y} {z}" rpy="0 0 0"/>',
-             '    <axis xyz="0 -1 0"/>',
-             '    <limit lower="-3.14159" upper="3.14159" effort="1e6" velocity="100"/>']
-    if mimic is not None:
+def _joint(model: Model, joint: FrameJoint, prefix: str) -> list[str]:
+    x, y, z = (_f(v) for v in joint.origin)
+    kind = 'fixed' if joint.kind == 'fixed' else 'revolute'
+    lines = [f'  <joint name={quoteattr(joint.name)} type="{kind}">',
+             f'    <parent link={quoteattr(prefix + joint.parent)}/>',
+             f'    <child link={quoteattr(prefix + joint.child)}/>',
+             f'    <origin xyz="{x} {y} {z}" rpy="0 0 0"/>']
+    if kind == 'revolute':
+        lines += ['    <axis xyz="0 -1 0"/>',
+                  '    <limit lower="-3.14159" upper="3.14159" effort="1e6" velocity="100"/>']
+    if joint.kind == 'upright':
+        mimic = model.joints[joint.index]
         lines.append(f'    <mimic joint={quoteattr(mimic)} multiplier="-1" offset="0"/>')
     lines.append('  </joint>')
     return lines
 
 
-def urdf_from_model(model: Model) -> str:
+def urdf_from_model(model: Model, frame_prefix: str = '') -> str:
     """
     Write the URDF of ``model``: body box, legs as cylinders, feet as spheres.
 
+    The links and joints are :func:`quad_bg_sim.geometry.frame_tree`'s, the frames the
+    simulator's TF carries (quad_bg_sim/messages.py, ``TransformMessages``).
+
     :param model: a built model (hips and link lengths are read from it).
+    :param frame_prefix: prepended to every link name (the TF frames of a namespaced robot,
+        e.g. ``robot1/``); joint names, which ``joint_states`` uses, are never prefixed.
     :return: the URDF document.
     """
-    chains = leg_chains(model)
     hips = hips_3d(model)
     xs = [h[0] for h in hips.values()]
     ys = [h[1] for h in hips.values()]
@@ -66,14 +74,13 @@ def urdf_from_model(model: Model) -> str:
              '  <material name="body"><color rgba="0.6 0.6 0.65 1"/></material>',
              '  <material name="link"><color rgba="0.2 0.4 0.8 1"/></material>',
              '  <material name="foot"><color rgba="0.1 0.7 0.2 1"/></material>']
-    lines += _box('base_link', size, 'body')
-    for leg, idx in chains.items():
-        parent, origin = 'base_link', tuple(hips[leg])
-        for k, i in enumerate(idx):
-            joint = model.joints[i]
-            length = model.link_lengths[joint]
-            lines += _revolute(joint, parent, joint, origin)
-            lines += [f'  <link name={quoteattr(joint)}>',
+    lines += _box(frame_prefix + BASE_LINK, size, 'body')
+    for joint in frame_tree(model):
+        lines += _joint(model, joint, frame_prefix)
+        child = quoteattr(frame_prefix + joint.child)
+        if joint.kind == 'revolute':
+            length = model.link_lengths[joint.name]
+            lines += [f'  <link name={child}>',
                       '    <visual>',
                       f'      <origin xyz="0 0 {_f(-length / 2)}" rpy="0 0 0"/>',
                       f'      <geometry><cylinder radius="{_f(_LINK_RADIUS)}" '
@@ -81,24 +88,14 @@ def urdf_from_model(model: Model) -> str:
                       '      <material name="link"/>',
                       '    </visual>',
                       '  </link>']
-            end = (0.0, 0.0, -length)
-            if k + 1 < len(idx):
-                upright = f'{joint}_upright'
-                lines += _revolute(upright, joint, upright, end, mimic=joint)
-                lines += [f'  <link name={quoteattr(upright)}/>']
-                parent, origin = upright, (0.0, 0.0, 0.0)
-            else:
-                foot = f'{leg}_foot'
-                lines += [f'  <joint name={quoteattr(foot)} type="fixed">',
-                          f'    <parent link={quoteattr(joint)}/>',
-                          f'    <child link={quoteattr(foot)}/>',
-                          f'    <origin xyz="0 0 {_f(-length)}" rpy="0 0 0"/>',
-                          '  </joint>',
-                          f'  <link name={quoteattr(foot)}>',
-                          '    <visual>',
-                          f'      <geometry><sphere radius="{_f(_FOOT_RADIUS)}"/></geometry>',
-                          '      <material name="foot"/>',
-                          '    </visual>',
-                          '  </link>']
+        elif joint.kind == 'upright':
+            lines += [f'  <link name={child}/>']
+        else:
+            lines += [f'  <link name={child}>',
+                      '    <visual>',
+                      f'      <geometry><sphere radius="{_f(_FOOT_RADIUS)}"/></geometry>',
+                      '      <material name="foot"/>',
+                      '    </visual>',
+                      '  </link>']
     lines.append('</robot>')
     return '\n'.join(lines) + '\n'

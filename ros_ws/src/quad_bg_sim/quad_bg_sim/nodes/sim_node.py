@@ -23,13 +23,20 @@ may hold it more than once), so the gait starts at its t = 0 as offline.
 
 Published topics (relative names; rate = ``publish_rate``, 500 Hz by default, unless noted):
 
-- ``clock`` (rosgraph_msgs/Clock): simulation time, once per tick.
+- ``/clock`` (rosgraph_msgs/Clock, a global name even under a namespace; only with
+  ``publish_clock``): simulation time, once per tick.
 - ``joint_states`` (sensor_msgs/JointState): ``name`` = the model's joints in motor order,
   ``position`` = absolute link angle from the vertical [rad, positive forward], ``velocity``
   [rad/s], ``effort`` = motor torque at the gyrator [N m].
-- ``odom`` (nav_msgs/Odometry): frame ``odom``, child ``base_link``; pose (planar models:
-  x, y, yaw, with z = 0; quad3d: full 3D) and the body-frame twist (planar: u, v, yaw rate);
-  covariances zero (ground truth). The leg model has no body: pose and twist stay zero.
+- ``odom`` (nav_msgs/Odometry): frame ``<prefix>odom``, child ``<prefix>base_link``; pose
+  (planar models: x, y, yaw, with z = the constant hip height the markers and TF use; quad3d:
+  full 3D) and the body-frame twist (planar: u, v, yaw rate); covariances: 1e-12 for the DOFs
+  the model has (ground truth), 1e6 for those a planar model lacks (z, roll, pitch). The leg
+  model has no body: its pose stays at the origin.
+- ``/tf`` (tf2_msgs/TFMessage, global; ``publish_tf`` all/odom/none, ``tf_rate`` Hz of
+  simulation time and with every ``robot_markers``): ``<prefix>odom`` → ``<prefix>base_link``
+  (odom's pose) and every moving link frame of the URDF; ``/tf_static`` (transient local):
+  the fixed frames (feet). ``frame_prefix`` (``auto``: ``robot1/`` under ``/robot1``).
 - ``foot_contacts`` (std_msgs/Float64MultiArray, walking models only): per leg, labels
   ``<leg>/stance`` (1 stance, 0 swing), ``<leg>/F_t``, ``<leg>/F_n`` (traction on the foot,
   tangential and normal, N), ``<leg>/slip_t``, ``<leg>/slip_n`` (foot slip velocity, m/s);
@@ -41,8 +48,8 @@ Published topics (relative names; rate = ``publish_rate``, 500 Hz by default, un
   ``dissipated_<role>``, ``storage``), then ``stored_change`` (J) and
   ``power_balance_residual`` (relative, -).
 - ``robot_markers`` (visualization_msgs/MarkerArray, ``marker_rate`` Hz of wall time, 30):
-  body box, links, feet (green stance, orange swing) in ``odom``: RViz or Foxglove show the
-  robot with no TF tree.
+  body box, links, feet (green stance, orange swing) in ``<prefix>odom``: RViz or Foxglove
+  show the robot with no TF tree.
 - ``sim_info`` (std_msgs/String, transient local, once): JSON of the run's settings: model,
   parameter tables and values, physics step, control (publish) period, integration method, so a
   bag carries what ``compare`` needs to flag runs whose parameters differ; the link lengths and
@@ -96,6 +103,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
+from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 
 from quad_gait.config import config_path
@@ -110,8 +118,9 @@ from ..analysis.run_record import RunRecord, save_record
 from ..bondgraph.integrate import METHODS
 from ..cli.common import check_writable, parse_assignments, USER_ERRORS
 from ..command_gate import CommandGate, Throttle
+from ..frames import AUTO, check_publish_tf, resolve_frame_prefix
 from ..geometry import hip_height
-from ..messages import description_msg, MarkerBuilder, StateMessages
+from ..messages import description_msg, MarkerBuilder, StateMessages, TransformMessages
 from ..models import build_model, MODELS
 from ..observation import advance, Observation, StateSampler
 from ..pacing import FAILURE_WINDOW_NS, LOCKSTEP_WALL_TIMEOUT, Pacer
@@ -178,6 +187,18 @@ SPECS = (
     ParameterSpec('record_file', 'string', "run record .npz written on shutdown; '' = none"),
     ParameterSpec('record_duration', 'double', 'simulated seconds kept in the run record, s',
                   0.0, 1e7),
+    # TF, frames and the clock of several robots (SimNode._setup_frames).
+    ParameterSpec('publish_tf', 'string',
+                  'tf/tf_static: all (odom, body and link frames), odom (odom -> base_link '
+                  'only, links from robot_state_publisher) or none'),
+    ParameterSpec('tf_rate', 'double',
+                  'tf messages per simulated second, Hz (and with every robot_markers); '
+                  '0 = with every state', 0.0, 5000.0),
+    ParameterSpec('frame_prefix', 'string',
+                  f"prepended to every TF frame and URDF link name; '{AUTO}' = the namespace "
+                  "(/robot1 -> robot1/), '' = none"),
+    ParameterSpec('publish_clock', 'bool',
+                  'publish /clock (global); false for every simulator but one on a domain'),
 )
 
 
@@ -340,9 +361,11 @@ class SimNode(Node):
         self.throttle = Throttle(WARN_PERIOD)
         # The planar models have no height: draw them standing on their deepest foot.
         lift = 0.0 if model.spatial else hip_height(model, self.initial_angles)
-        self.markers = MarkerBuilder(model, lift)
+        prefix = self._setup_frames(values, lift)
+        self.markers = MarkerBuilder(model, lift, prefix)
         self.messages = StateMessages(model.joints, self.observer.legs,
-                                      self.observer.traction_axes, self.plant.power_names)
+                                      self.observer.traction_axes, self.plant.power_names,
+                                      lift, prefix, model.spatial)
 
         # STATE_HISTORY_S of history: a reliable subscriber (the recorder) that falls behind
         # by up to that much still gets every state; a reliable keep-last writer overwrites
@@ -358,7 +381,9 @@ class SimNode(Node):
         latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                              reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.pub_clock = self.create_publisher(Clock, 'clock', state_qos)
+        # /clock is global (absolute): use_sim_time nodes in any namespace read it.
+        self.pub_clock = (self.create_publisher(Clock, '/clock', state_qos)
+                          if self.publish_clock else None)
         self.pub_joints = self.create_publisher(JointState, 'joint_states', state_qos)
         self.pub_odom = self.create_publisher(Odometry, 'odom', state_qos)
         self.pub_contacts = (self.create_publisher(Float64MultiArray, 'foot_contacts', state_qos)
@@ -383,7 +408,8 @@ class SimNode(Node):
         self.pump = TopicPump(self, subscriptions, admit={subscriptions[0]: self._admit_command})
         self.create_service(Trigger, 'reset', self._on_reset)
         self.create_service(SetBool, 'pause', self._on_pause)
-        self.pub_description.publish(description_msg(urdf_from_model(model)))
+        self.pub_description.publish(description_msg(urdf_from_model(model, prefix)))
+        self._create_tf_publishers(latched)
         self.pub_info.publish(String(data=json.dumps({
             'model': model.name, 'tables': list(model.tables),
             'parameters': dict(model.parameters), 'physics_step_s': s.physics_step,
@@ -567,7 +593,8 @@ class SimNode(Node):
         while len(self._sent) > 256:
             self._sent.popitem(last=False)
         m = self.messages.fill(obs)
-        self.pub_clock.publish(m.clock)
+        if self.pub_clock is not None:
+            self.pub_clock.publish(m.clock)
         self.pub_joints.publish(m.joint_states)
         self.pub_odom.publish(m.odom)
         if self.pub_contacts is not None:
@@ -581,8 +608,49 @@ class SimNode(Node):
             self._last_markers = wall
             self.pub_markers.publish(self.markers.build(ns, obs))
             self._count(self._markers_topic, ns)
+            self._publish_tf(obs, force=True)
+        else:
+            self._publish_tf(obs)
         self._obs = obs
         return obs
+
+    # -- TF and frames ------------------------------------------------------------------------
+    def _setup_frames(self, values: dict[str, Any], lift: float) -> str:
+        """Read publish_tf, tf_rate, frame_prefix and publish_clock; return the frame prefix."""
+        self.publish_tf = check_publish_tf(values['publish_tf'])
+        prefix = resolve_frame_prefix(values['frame_prefix'], self.get_namespace())
+        self.publish_clock = bool(values['publish_clock'])
+        rate = float(values['tf_rate'])
+        self._tf_period_ns = int(round(1e9 / rate)) if rate > 0 else 0
+        self._last_tf_ns: int | None = None
+        self.transforms = (TransformMessages(self.model, lift, prefix,
+                                             links=self.publish_tf == 'all')
+                           if self.publish_tf != 'none' else None)
+        return prefix
+
+    def _create_tf_publishers(self, latched: QoSProfile) -> None:
+        """
+        Create /tf and /tf_static, global names (frames prefixed), and latch the static frames.
+
+        One RViz shows every robot of the domain; robot_state_publisher publishes there too.
+        """
+        self.pub_tf = self.pub_tf_static = None
+        if self.transforms is None:
+            return
+        self.pub_tf = self.create_publisher(TFMessage, '/tf', 100)
+        static = self.transforms.static()
+        if static is not None:
+            self.pub_tf_static = self.create_publisher(TFMessage, '/tf_static', latched)
+            self.pub_tf_static.publish(static)
+
+    def _publish_tf(self, obs: Observation, force: bool = False) -> None:
+        if self.pub_tf is None:
+            return
+        ns, last = obs.ns, self._last_tf_ns
+        if not (force or last is None or ns < last or ns - last >= self._tf_period_ns):
+            return
+        self._last_tf_ns = ns
+        self.pub_tf.publish(self.transforms.fill(obs))
 
     def _count(self, topic: str, ns: int) -> None:
         entry = self.published.get(topic)
