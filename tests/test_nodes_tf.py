@@ -10,6 +10,7 @@ transform is a joint of the URDF on ``robot_description``.
 
 import math
 import pathlib
+import subprocess
 import sys
 import time
 import xml.etree.ElementTree as ET
@@ -18,7 +19,8 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-from nodes_support import executable, NodeProcess, params, Probe, processes  # noqa: E402,I100
+from nodes_support import (  # noqa: E402,I100
+    executable, NodeProcess, params, Probe, processes, ros_env)
 
 from nav_msgs.msg import Odometry  # noqa: E402,I100
 from std_msgs.msg import String  # noqa: E402
@@ -242,3 +244,19 @@ def test_tf_over_dds_agrees_with_odom_markers_and_urdf(tmp_path):
         assert [tr.x, tr.y, tr.z] == pytest.approx(xyz, abs=1e-6)
     assert set(compose(list(tf[common[-1]].transforms) + list(static), 'odom')) == (
         links | {'odom'})
+
+
+@pytest.mark.dds
+@pytest.mark.parametrize('values, words', [
+    ({'frame_prefix': '/robot1/'}, "parameter frame_prefix: '/robot1/' is not a frame prefix"),
+    ({'frame_prefix': 'a b'}, "parameter frame_prefix: 'a b' is not a frame prefix"),
+    ({'publish_tf': 'links'}, "parameter publish_tf: 'links' is not one of all, odom, none"),
+])
+def test_bad_frame_parameters_are_one_line_before_the_run(tmp_path, values, words):
+    result = subprocess.run(executable('quad_bg_sim', 'sim') + params(model='quad', **values),
+                            env=ros_env(87), capture_output=True, text=True, timeout=120,
+                            cwd=tmp_path)
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f'sim: error: {words}'), result.stderr
+    assert 'Traceback' not in result.stderr and 'deriving the equations' not in result.stderr

@@ -327,6 +327,7 @@ class SimNode(Node):
         defaults = node_defaults(config_path(DEFAULTS_FILE, 'quad_bg_sim'), NODE_NAME)
         values = declare_parameters(self, SPECS, defaults)
         s = self.settings = settings_from(values)
+        prefix = self._check_frames(values)
         for name in ('metrics_file', 'record_file'):
             if getattr(s, name):
                 check_writable(getattr(s, name), f'parameter {name}')
@@ -361,7 +362,7 @@ class SimNode(Node):
         self.throttle = Throttle(WARN_PERIOD)
         # The planar models have no height: draw them standing on their deepest foot.
         lift = 0.0 if model.spatial else hip_height(model, self.initial_angles)
-        prefix = self._setup_frames(values, lift)
+        self._setup_frames(values, lift, prefix)
         self.markers = MarkerBuilder(model, lift, prefix)
         self.messages = StateMessages(model.joints, self.observer.legs,
                                       self.observer.traction_axes, self.plant.power_names,
@@ -615,10 +616,17 @@ class SimNode(Node):
         return obs
 
     # -- TF and frames ------------------------------------------------------------------------
-    def _setup_frames(self, values: dict[str, Any], lift: float) -> str:
-        """Read publish_tf, tf_rate, frame_prefix and publish_clock; return the frame prefix."""
+    def _check_frames(self, values: dict[str, Any]) -> str:
+        """
+        Check publish_tf and frame_prefix before the run; return the frame prefix.
+
+        :raises ValueError: one line naming the parameter.
+        """
         self.publish_tf = check_publish_tf(values['publish_tf'])
-        prefix = resolve_frame_prefix(values['frame_prefix'], self.get_namespace())
+        return resolve_frame_prefix(values['frame_prefix'], self.get_namespace())
+
+    def _setup_frames(self, values: dict[str, Any], lift: float, prefix: str) -> None:
+        """Read tf_rate and publish_clock; build the TF messages."""
         self.publish_clock = bool(values['publish_clock'])
         rate = float(values['tf_rate'])
         self._tf_period_ns = int(round(1e9 / rate)) if rate > 0 else 0
@@ -626,7 +634,6 @@ class SimNode(Node):
         self.transforms = (TransformMessages(self.model, lift, prefix,
                                              links=self.publish_tf == 'all')
                            if self.publish_tf != 'none' else None)
-        return prefix
 
     def _create_tf_publishers(self, latched: QoSProfile) -> None:
         """
