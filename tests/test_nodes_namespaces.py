@@ -118,3 +118,18 @@ def test_two_namespaced_robots_do_not_cross_talk(tmp_path):
     # The one /clock is robot1's simulation time: it restarted too.
     clock = [stamp_ns(m.clock) for t, m in got['/clock'] if t > reset_at + 0.2]
     assert clock and max(clock) < before['robot1'] + 1_500_000_000
+
+
+def test_the_recorder_takes_relative_topics_in_its_namespace():
+    from quad_msgs_tools.recording import qualify, TopicSelection
+    assert qualify('odom') == '/odom' and qualify('/clock', '/robot1') == '/clock'
+    assert qualify('odom', '/robot1') == '/robot1/odom'
+    selection = TopicSelection(['joint_states', '/clock', '/tf'])
+    selection.in_namespace('/robot1')
+    graph = [(name, ['t']) for name in ('/joint_states', '/robot1/joint_states', '/clock',
+                                        '/tf', '/robot2/joint_states')]
+    chosen = [n for n, _ in selection.choose(graph, [])]
+    assert chosen == ['/clock', '/robot1/joint_states', '/tf']
+    everything = TopicSelection()
+    everything.in_namespace('/robot1')
+    assert len(everything.choose(graph, [])) == len(graph)

@@ -65,14 +65,15 @@ def check_writable(path: str | os.PathLike, what: str) -> None:
         raise BagError(f'{what} {path}: cannot create it, {parent} is not writable')
 
 
-def qualify(topic: str) -> str:
+def qualify(topic: str, namespace: str = '/') -> str:
     """
-    Make a topic name absolute (relative names are taken in the root namespace).
+    Make a topic name absolute (relative names are taken in ``namespace``, as a node resolves).
 
     :param topic: ``joint_states`` or ``/joint_states``.
-    :return: ``/joint_states``.
+    :param namespace: the recorder's namespace (``/robot1``).
+    :return: ``/joint_states`` (``/robot1/joint_states`` for a relative name under /robot1).
     """
-    return topic if topic.startswith('/') else '/' + topic
+    return topic if topic.startswith('/') else namespace.rstrip('/') + '/' + topic
 
 
 def is_hidden(topic: str) -> bool:
@@ -97,12 +98,18 @@ class TopicSelection:
 
     def __init__(self, topics: Iterable[str] | None = None, exclude: str | None = None,
                  include_hidden: bool = False) -> None:
-        self.topics = None if topics is None else {qualify(t) for t in topics}
+        self._given = None if topics is None else tuple(topics)
+        self.in_namespace('/')
         try:
             self.exclude = re.compile(exclude) if exclude else None
         except re.error as exc:
             raise BagError(f"--exclude '{exclude}' is not a regular expression: {exc}") from None
         self.include_hidden = include_hidden
+
+    def in_namespace(self, namespace: str) -> None:
+        """Resolve the relative names given in the recorder's namespace (``__ns:=/robot1``)."""
+        self.topics = (None if self._given is None
+                       else {qualify(t, namespace) for t in self._given})
 
     def wanted(self, topic: str) -> bool:
         """

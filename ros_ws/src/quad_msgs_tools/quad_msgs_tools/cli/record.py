@@ -115,6 +115,7 @@ class BagRecorder(Node):
         super().__init__('bag_recorder')
         self._bag_writer = writer
         self._topic_selection = selection
+        selection.in_namespace(self.get_namespace())
         self._queue_depth = config.queue_depth
         self._recorded = {}
         self._unusable: set[str] = set()
