@@ -121,6 +121,23 @@ def test_tf_frames_are_the_urdf_links_and_joints(model_id):
     assert not any(j.get('name').startswith('r2/') for j in urdf.findall('joint'))
 
 
+@pytest.mark.parametrize('model_id', MODELS)
+def test_tf_gives_the_frames_robot_state_publisher_computes_from_the_urdf(model_id):
+    # test_nodes_urdf.forward_kinematics is robot_state_publisher's computation (mimic joints
+    # included) from joint_states and robot_description: the sim's own link TF agrees.
+    from test_nodes_urdf import forward_kinematics
+    model = build_model(model_id)
+    theta = np.random.default_rng(5).uniform(-1.0, 1.0, len(model.joints))
+    tf = TransformMessages(model, 0.0, '')
+    obs = observation(model, theta, [0, 0, 0, 1, 0, 0, 0])
+    frames = compose(list(tf.fill(obs).transforms[1:]) + list(tf.static().transforms),
+                     'base_link')
+    expected = forward_kinematics(urdf_from_model(model), dict(zip(model.joints, theta)))
+    assert set(frames) == set(expected)
+    for link, origin in expected.items():
+        assert frames[link][0] == pytest.approx(origin, abs=1e-12), link
+
+
 def test_publish_tf_odom_only_leaves_the_links_to_robot_state_publisher():
     tf = TransformMessages(build_model('quad'), 0.5, '', links=False)
     assert [(t.header.frame_id, t.child_frame_id) for t in tf.tf.transforms] == [
