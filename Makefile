@@ -50,22 +50,20 @@ $(TF2_STAMP): $(STAMP) $(VENDOR)
 	  print(os.path.realpath(tf2_msgs.__file__))' 2>/dev/null); \
 	if [ -n "$$found" ] && [[ "$$found" != "$(CURDIR)/ros_ws/install/"* ]]; then \
 	  echo "tf2_msgs found at $$found: not building the vendored copy"; \
-	  rm -rf ros_ws/install/tf2_msgs \
-	    ros_ws/build/tf2_msgs; \
+	  rm -rf ros_ws/install/tf2_msgs ros_ws/build/tf2_msgs; \
 	else \
 	  $(MAKE) --no-print-directory apt-cmake && cd ros_ws && source ../$(VENV)/bin/activate \
 	  && AMENT_PREFIX_PATH=$$VIRTUAL_ENV$${AMENT_PREFIX_PATH:+:$$AMENT_PREFIX_PATH} \
 	  CMAKE_PREFIX_PATH=$$VIRTUAL_ENV$${CMAKE_PREFIX_PATH:+:$$CMAKE_PREFIX_PATH} \
-	  colcon build --base-paths vendor --event-handlers console_cohesion- console_start_end- \
-	  summary+ >/dev/null 2>&1 || { echo 'building tf2_msgs failed; see ros_ws/log/latest_build'; \
-	  false; }; \
+	  colcon build --base-paths vendor/tf2_msgs --event-handlers console_cohesion- \
+	  console_start_end- summary+ >/dev/null 2>&1 \
+	  || { echo 'building tf2_msgs failed; see ros_ws/log/latest_build'; false; }; \
 	fi
 	@mkdir -p $(@D) && touch $@
 
 $(INSTALL_STAMP): $(STAMP) $(TF2_STAMP) $(SRC)
-	cd ros_ws && source ../$(VENV)/bin/activate && colcon build --base-paths src \
-	  --event-handlers console_cohesion- console_start_end- summary+ >/dev/null 2>&1 \
-	  || (echo "colcon build failed; see ros_ws/log/latest_build" && false)
+	cd ros_ws && source ../$(VENV)/bin/activate && colcon build --event-handlers console_cohesion- \
+	  console_start_end- summary+ >/dev/null 2>&1 || (echo "colcon build failed; see ros_ws/log/latest_build" && false)
 	@touch $@
 
 # The main job: the real-time node graph (simulator, trot gait node, recorder) for 10 s of trot.
