@@ -6,7 +6,8 @@ Two robots on one DDS domain (86), each simulator and gait node under its own na
 namespace's prefix; only the simulator with ``publish_clock`` (robot1's) publishes ``/clock``.
 The two robots run different models (biped_single, biped), so a message that crossed over
 would show. Each gait node drives its own robot (the simulators hold their clocks until their
-first command arrives); resetting robot1 leaves robot2 running.
+first command arrives); resetting robot1 leaves robot2 running; a recorder under /robot1
+given relative topic names records robot1's topics.
 """
 
 import pathlib
@@ -19,7 +20,7 @@ import pytest
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 from nodes_support import (  # noqa: E402,I100
-    executable, NodeProcess, params, Probe, processes, wait_until)
+    executable, mcap_message_counts, NodeProcess, params, Probe, processes, wait_until)
 
 from nav_msgs.msg import Odometry  # noqa: E402,I100
 from rosgraph_msgs.msg import Clock  # noqa: E402
@@ -49,12 +50,17 @@ def test_two_namespaced_robots_do_not_cross_talk(tmp_path):
         procs.append(node(tmp_path, domain, 'quad_bg_sim', 'sim', robot, model=model,
                           real_time_factor=0.5, publish_clock=i == 0))
         procs.append(node(tmp_path, domain, 'quad_gait', 'walk', robot, model=model))
+    # robot1's recorder, given relative names: it records robot1's topics, and /clock.
+    bag = tmp_path / 'robot1_bag'
+    procs.append(NodeProcess(executable('quad_msgs_tools', 'record') + [
+        '--topics', 'joint_states', 'odom', '/clock', '-o', str(bag), '--ros-args', '-r',
+        '__ns:=/robot1'], domain, tmp_path / 'record.log'))
     topics = {'/clock': Clock, '/tf': TFMessage}
     for robot in ROBOTS:
         topics.update({f'/{robot}/joint_states': JointState, f'/{robot}/odom': Odometry,
                        f'/{robot}/robot_description': String})
     with processes(*procs):
-        for sim in procs[::2]:
+        for sim in procs[:4:2]:
             sim.wait_for_log('clock running', 120)
         probe = Probe(domain, topics, latched=[f'/{r}/robot_description' for r in ROBOTS])
         try:
@@ -76,6 +82,10 @@ def test_two_namespaced_robots_do_not_cross_talk(tmp_path):
             got = {k: list(v) for k, v in probe.received.items()}
         finally:
             probe.close()
+
+    counts = mcap_message_counts(bag)
+    assert set(counts) == {'/robot1/joint_states', '/robot1/odom', '/clock'}, counts
+    assert min(counts.values()) > 0
 
     # Topics and services under the namespaces; /clock and /tf global; nothing at the root.
     for robot in ROBOTS:
