@@ -3,9 +3,10 @@
 
 A simulator runs on its own domain with ``live``; a minimal WebSocket client (the standard
 library's sockets, speaking the Foxglove WebSocket protocol as Foxglove does) connects, reads
-the advertised channels, subscribes to ``/joint_states`` and ``/robot_description`` and
-receives their messages: CDR bytes that decode to a JointState with the model's joints, and
-the latched URDF although it went out before the client connected. Without foxglove-sdk,
+the advertised channels (``/tf`` among them, with its tf2_msgs schema), subscribes to
+``/joint_states`` and ``/robot_description`` and receives their messages: CDR bytes that decode
+to a JointState with the model's joints, and the latched URDF although it went out before the
+client connected. Without foxglove-sdk,
 ``live`` says how to install it in one line and exits 2.
 """
 
@@ -105,7 +106,7 @@ def test_live_advertises_the_sims_topics_as_ros2msg_and_forwards_them(tmp_path):
         channels: dict[str, dict] = {}
         end = time.monotonic() + 90
         info = None
-        while not {'/joint_states', '/odom', '/robot_description'} <= set(channels):
+        while not {'/joint_states', '/odom', '/robot_description', '/tf'} <= set(channels):
             assert time.monotonic() < end, sorted(channels)
             opcode, payload = client.receive()
             if opcode != 1:
@@ -117,7 +118,8 @@ def test_live_advertises_the_sims_topics_as_ros2msg_and_forwards_them(tmp_path):
                 channels.update({c['topic']: c for c in message['channels']})
         assert info is not None
         for topic, type_name in (('/joint_states', 'sensor_msgs/msg/JointState'),
-                                 ('/odom', 'nav_msgs/msg/Odometry')):
+                                 ('/odom', 'nav_msgs/msg/Odometry'),
+                                 ('/tf', 'tf2_msgs/msg/TFMessage')):
             channel = channels[topic]
             assert (channel['encoding'], channel['schemaName'], channel['schemaEncoding']) == (
                 'cdr', type_name, 'ros2msg')

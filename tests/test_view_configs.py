@@ -2,8 +2,8 @@
 The RViz config and the Foxglove layout: they parse, are installed, and name the sim's topics.
 
 Every topic either file names must be one the simulator publishes (the ``Published topics``
-list of quad_bg_sim/nodes/sim_node.py's docstring, plus /tf, /tf_static and /diagnostics,
-which issue 13's TF and diagnostics work adds), so that neither shows an empty display.
+list of quad_bg_sim/nodes/sim_node.py's docstring, /tf_static with /tf, plus /diagnostics, which
+issue 13's diagnostics work adds), so that neither shows an empty display.
 """
 
 import ast
@@ -20,18 +20,19 @@ import nodes_support as ns  # noqa: E402,I100
 SHARE = ns.INSTALL / 'quad_bg_sim' / 'share' / 'quad_bg_sim'
 RVIZ = ns.SRC / 'quad_bg_sim' / 'config' / 'rviz' / 'quad.rviz'
 LAYOUT = ns.SRC / 'quad_bg_sim' / 'config' / 'foxglove' / 'quad_layout.json'
-# Published by the sim with issue 13's TF and diagnostics (tf2_msgs/TFMessage,
-# diagnostic_msgs/DiagnosticArray).
-ADDED = {'/tf', '/tf_static', '/diagnostics'}
+# Published by the sim with issue 13's diagnostics (diagnostic_msgs/DiagnosticArray), and
+# /tf_static, which the docstring names in /tf's entry.
+ADDED = {'/tf_static', '/diagnostics'}
 
 
 def sim_topics() -> set[str]:
     source = (ns.SRC / 'quad_bg_sim' / 'quad_bg_sim' / 'nodes' / 'sim_node.py').read_text()
     doc = ast.get_docstring(ast.parse(source))
     published = doc.split('Published topics', 1)[1].split('\n\n', 2)[1]
-    names = set(re.findall(r'^- ``([a-z_]+)``', published, flags=re.MULTILINE))
-    assert {'joint_states', 'odom', 'robot_markers', 'robot_description'} <= names
-    return {'/' + n for n in names} | ADDED
+    names = {'/' + n.lstrip('/') for n in re.findall(r'^- ``(/?[a-z_]+)``', published,
+                                                     flags=re.MULTILINE)}
+    assert {'/joint_states', '/odom', '/robot_markers', '/robot_description', '/tf'} <= names
+    return names | ADDED
 
 
 def _values(node, key_pattern):
