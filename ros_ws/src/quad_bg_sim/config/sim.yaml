@@ -1,15 +1,19 @@
 # Parameter defaults of the simulator node `sim` (quad_bg_sim/nodes/sim_node.py), in the ROS 2
 # parameter-file layout, so the same file also works as `--ros-args --params-file sim.yaml`.
 # The node reads this file for its defaults; `-p name:=value` overrides one. Every parameter is
-# described (with its range) in the node's ParameterDescriptor.
+# described (with its range) in the node's ParameterDescriptor and listed by `sim --help`.
+# Marked (run time): `ros2 param set /sim NAME VALUE` changes it while the node runs; the
+# others are read-only (fixed at start-up).
 sim:
   ros__parameters:
     # Model id: leg, biped_single, biped, quad, quad3d or quad3d_held (docs/model.md).
     model: quad
-    # Not set by default (a parameter file cannot hold an empty list):
-    #   params_files: ['table.yaml', ...]   parameter tables replacing the model's own
-    #   parameter_overrides: ['mu_f=0.5']    single parameter values, NAME=VALUE
-    #   initial_angles: [0.1, ...]           rad, joint order; replaces initial_gait's pose
+    # Parameter tables replacing the model's own (['table.yaml', ...]); [] = the model's.
+    params_files: []
+    # Single parameter values, NAME=VALUE (['mu_f=0.5', ...]); [] = none.
+    parameter_overrides: []
+    # rad, joint order ([0.1, ...]); replaces initial_gait's pose; [] = initial_gait's.
+    initial_angles: []
     # Integrator (a key of quad_bg_sim.bondgraph.integrate.METHODS).
     method: ros2
     # s. The offline runner's step, so a lockstep run reproduces it exactly.
@@ -17,10 +21,10 @@ sim:
     # Hz of joint_states, odom, clock, foot_contacts, motor_power and energy; the period must be a
     # whole number of physics steps. 500 Hz = the offline runner's 2 ms control period.
     publish_rate: 500.0
-    # Hz (wall clock) of robot_markers; 0 = no markers.
+    # (run time) Hz (wall clock) of robot_markers; 0 = no markers.
     marker_rate: 30.0
-    # 1.0 = wall clock; > 1 faster, < 1 slower; 0 = lockstep (publish a state, wait for the
-    # motor_currents that answers it, step).
+    # (run time) 1.0 = wall clock; > 1 faster, < 1 slower; 0 = lockstep (publish a state, wait
+    # for the motor_currents that answers it, step). Switching at run time re-anchors the pace.
     real_time_factor: 1.0
     # Gait whose starting pose the joints start in ('' = the model's default gait).
     initial_gait: ''
@@ -35,20 +39,20 @@ sim:
     # motor_currents: it reads odom for its steering): bringup --record sets it, so that the
     # bag holds every topic from the run's first state.
     wait_for_all_topics: false
-    # s. No valid motor_currents for this long (wall or simulation time, whichever first) ->
-    # currents zero (one warning), back to normal (one info) when commands resume.
+    # (run time) s. No valid motor_currents for this long (wall or simulation time, whichever
+    # first) -> currents zero (one warning), back to normal (one info) when commands resume.
     watchdog_timeout: 0.2
-    # A. Commands beyond it are clamped (with a throttled warning). The servo's own limit
-    # (quad_gait config/servo.yaml) is the same, so a healthy gait node is never clamped.
+    # (run time) A. Commands beyond it are clamped (with a throttled warning). The servo's own
+    # limit (quad_gait config/servo.yaml) is the same, so a healthy gait node is never clamped.
     current_limit: 40000.0
-    # Fraction of a publish period a tick waits for the answer to the latest state when it is
-    # late, before applying the command held (real-time modes; lockstep always waits). On
+    # (run time) Fraction of a publish period a tick waits for the answer to the latest state when
+    # it is late, before applying the command held (real-time modes; lockstep always waits). On
     # time it waits only the slack the tick does not need; behind, the whole grace (a burst of
-    # ticks on held commands would run the servo open loop). The publish instants may slip by
-    # up to this much; the deadlines themselves do not drift.
+    # ticks on held commands would run the servo open loop). The publish instants may slip by up to
+    # this much; the deadlines themselves do not drift.
     command_grace: 0.5
-    # s of simulation time. A command answering a state older than this (by its stamp label)
-    # is stale and rejected.
+    # (run time) s of simulation time. A command answering a state older than this (by its stamp
+    # label) is stale and rejected.
     command_max_age: 0.02
     # s of simulation time to run, then write the files and exit; 0 = until stopped.
     duration: 0.0

@@ -35,7 +35,7 @@ from rclpy.serialization import deserialize_message
 from rclpy.subscription import Subscription
 
 from quad_gait.config import load_yaml
-from quad_gait.params_files import check_params_files
+from quad_gait.params_files import check_params_files, value_problem
 
 # s. After a wake in which a subscription's ``admit`` dropped messages, the pump pauses this long.
 FLOOD_PAUSE = 1e-3
@@ -63,7 +63,8 @@ class ParameterSpec:
     :param description: what it is, with its unit.
     :param low: lowest value of a number (None: unbounded).
     :param high: highest value of a number (None: unbounded).
-    :param optional: may be left unset (no default in the YAML file); reads as None.
+    :param runtime: may change while the node runs (its set-parameters callback applies it);
+        otherwise the parameter is ``read_only`` and rclpy refuses a set.
     """
 
     name: str
@@ -71,12 +72,19 @@ class ParameterSpec:
     description: str
     low: float | None = None
     high: float | None = None
-    optional: bool = False
+    runtime: bool = False
 
-    def descriptor(self) -> ParameterDescriptor:
-        """Build the ParameterDescriptor rclpy enforces (type, description, range)."""
+    def descriptor(self, read_only: bool | None = None) -> ParameterDescriptor:
+        """
+        Build the ParameterDescriptor rclpy enforces (type, description, range, read-only).
+
+        :param read_only: None: the spec's (read-only unless ``runtime``).
+        """
         d = ParameterDescriptor(name=self.name, type=_TYPES[self.kind][1],
                                 description=self.description,
+                                read_only=not self.runtime if read_only is None else read_only,
+                                additional_constraints='' if self.runtime else
+                                'fixed at start-up: set it with --ros-args -p or --params-file',
                                 dynamic_typing=self.kind == 'mode')
         if self.kind == 'double' and (self.low is not None or self.high is not None):
             d.floating_point_range = [FloatingPointRange(
@@ -104,10 +112,18 @@ def node_defaults(path: str | pathlib.Path, node_name: str) -> dict[str, Any]:
 
 
 def declare_parameters(node: Node, specs: Sequence[ParameterSpec],
-                       defaults: Mapping[str, Any]) -> dict[str, Any]:
+                       defaults: Mapping[str, Any],
+                       resolve: Callable[[dict[str, Any]], Mapping[str, Any]] | None = None
+                       ) -> dict[str, Any]:
     """
     Declare every parameter of ``specs`` with its default from ``defaults``; return the values.
 
+    Every parameter ends with a value (an empty list is declared with its array type: a
+    GetParameters request naming it gets an answer), and the ones not ``runtime`` end
+    ``read_only``. ``resolve`` may first replace placeholders (``0`` = the data file's value)
+    by the values the node runs with, so that the parameters show those.
+
+    :param resolve: values -> {name: value the node runs with} for the ones that differ.
     :raises ValueError: one line naming the parameter: a value of the wrong type, out of
         range, or a default missing from the file.
     """
@@ -116,17 +132,17 @@ def declare_parameters(node: Node, specs: Sequence[ParameterSpec],
         raise ValueError(f'parameter file: unknown parameter {unknown[0]!r}')
     values = {}
     for spec in specs:
-        if spec.name in defaults:
-            default = defaults[spec.name]
-            if spec.kind == 'double' and isinstance(default, int) and not isinstance(
-                    default, bool):
-                default = float(default)
-        elif spec.optional:
-            default = _TYPES[spec.kind][0]
-        else:
+        if spec.name not in defaults:
             raise ValueError(f'parameter file: no default for parameter {spec.name!r}')
+        default = defaults[spec.name]
+        if spec.kind == 'double' and isinstance(default, int) and not isinstance(default, bool):
+            default = float(default)
+        if spec.kind.endswith('_array') and not default:
+            # rclpy types an empty list as a byte array: declare the type, the value below.
+            default = _TYPES[spec.kind][0]
         try:
-            param = node.declare_parameter(spec.name, default, spec.descriptor())
+            # Writable until the values are final (resolve, empty lists): locked below.
+            param = node.declare_parameter(spec.name, default, spec.descriptor(read_only=False))
         except InvalidParameterTypeException as exc:
             # rclpy's message: "Trying to set parameter 'x' to '5' of type 'INTEGER', ...".
             given = str(exc).split(' to ', 1)[-1].split(' expecting', 1)[0].rstrip(', ')
@@ -135,13 +151,81 @@ def declare_parameters(node: Node, specs: Sequence[ParameterSpec],
             raise ValueError(f'parameter {spec.name}: expected a {spec.kind.replace("_", " ")},'
                              f' got {given}{hint}') from None
         except InvalidParameterValueException as exc:
-            reason = str(exc).split('Reason: ', 1)[-1].rsplit(':', 1)[0].replace(
-                f'Parameter {spec.name} ', '')
-            raise ValueError(f'parameter {spec.name}: {reason}') from None
+            raise ValueError(f'parameter {spec.name}: {_reason(spec.name, exc)}') from None
         except ParameterException as exc:
             raise ValueError(f'parameter {spec.name}: {exc}') from None
-        values[spec.name] = _mode(spec.name, param.value) if spec.kind == 'mode' else param.value
+        value = param.value
+        if spec.kind.endswith('_array'):
+            value = list(value) if value is not None else []
+        values[spec.name] = _mode(spec.name, value) if spec.kind == 'mode' else value
+    final = dict(resolve(values)) if resolve is not None else {}
+    by_name = {s.name: s for s in specs}
+    for spec in specs:
+        if spec.kind.endswith('_array') and not values[spec.name]:
+            final.setdefault(spec.name, [])
+    for name, value in final.items():
+        spec = by_name[name]
+        result = node.set_parameters([Parameter(name, _TYPES[spec.kind][0], value)])[0]
+        if not result.successful:
+            raise ValueError(f'parameter {name}: {result.reason}')
+        values[name] = value
+    for spec in specs:
+        if not spec.runtime:
+            node.set_descriptor(spec.name, spec.descriptor())
     return values
+
+
+def _reason(name: str, exc: Exception) -> str:
+    # rclpy's "Invalid parameter value (...) for parameter. Reason: Parameter x ...: value".
+    return str(exc).split('Reason: ', 1)[-1].rsplit(':', 1)[0].replace(f'Parameter {name} ', '')
+
+
+def check_runtime_value(spec: ParameterSpec, value: Any) -> str | None:
+    """Return why ``value`` cannot be set at run time for ``spec`` (type, range), or None."""
+    if not spec.runtime:
+        return f'{spec.name} is fixed at start-up (read-only): restart the node with ' \
+               f'--ros-args -p {spec.name}:=VALUE'
+    problem = value_problem(spec, value)
+    return f'{spec.name}: {problem}' if problem else None
+
+
+def usage(prog: str, summary: str, specs: Sequence[ParameterSpec], defaults: Mapping[str, Any],
+          topics: str, node_name: str) -> str:
+    """
+    Return the ``--help`` text of a node executable: parameters, topics, how to set them.
+
+    :param summary: what the node does, one paragraph.
+    :param topics: the topics and services, one per line.
+    """
+    lines = [f'usage: {prog} [--help] [--ros-args [-p NAME:=VALUE]... '
+             '[--params-file FILE]... [-r FROM:=TO]...]', '', summary, '',
+             f'Parameters of node {node_name!r} (default; * = can change at run time with '
+             f'ros2 param set /{node_name} NAME VALUE):']
+    for spec in specs:
+        default = defaults.get(spec.name)
+        rng = ''
+        if spec.low is not None or spec.high is not None:
+            rng = f' [{"-inf" if spec.low is None else f"{spec.low:g}"}, ' \
+                  f'{"inf" if spec.high is None else f"{spec.high:g}"}]'
+        kind = spec.kind.replace('_', ' ')
+        lines.append(f'  {spec.name}{" *" if spec.runtime else ""} ({kind}{rng}, default '
+                     f'{default!r})')
+        lines.append(f'      {spec.description}')
+    lines += ['', topics.rstrip(), '',
+              'Examples:',
+              f'  ros2 run <package> {prog} --ros-args -p NAME:=VALUE',
+              f'  ros2 run <package> {prog} --ros-args --params-file {node_name}.yaml',
+              f'  ros2 param dump /{node_name} > {node_name}.yaml   (a file that starts the '
+              'same configuration)']
+    return '\n'.join(lines) + '\n'
+
+
+def wants_help(argv: Sequence[str] | None) -> bool:
+    """Whether ``--help`` or ``-h`` comes before ``--ros-args`` in the arguments."""
+    args = list(sys.argv if argv is None else argv)[1:]
+    if '--ros-args' in args:
+        args = args[:args.index('--ros-args')]
+    return '--help' in args or '-h' in args
 
 
 def _mode(name: str, value: Any) -> str:

@@ -108,13 +108,11 @@ def _type_problem(kind: str, value: Any) -> str | None:
         if not isinstance(value, (str, bool)):
             return f'expected a word, got {value!r}'
     elif kind == 'double_array':
-        if not isinstance(value, list) or not value or not all(
-                isinstance(v, float) for v in value):
-            return f'expected a non-empty list of doubles (with decimal points), got {value!r}'
+        if not isinstance(value, list) or not all(isinstance(v, float) for v in value):
+            return f'expected a list of doubles (with decimal points), got {value!r}'
     elif kind == 'string_array':
-        if not isinstance(value, list) or not value or not all(
-                isinstance(v, str) for v in value):
-            return f'expected a non-empty list of strings, got {value!r}'
+        if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+            return f'expected a list of strings, got {value!r}'
     return None
 
 

@@ -37,6 +37,9 @@ def test_a_good_file_passes(tmp_path):
                  '    name: a\n    enabled: true\n    angles: [0.1, 0.2]\n    files: [a]\n'
                  '    use_sim_time: true\n')
     assert check_params_file(path, 'node', SPECS) == []
+    # Empty lists, as `ros2 param dump` writes them, pass too.
+    empty = _file(tmp_path, 'node:\n  ros__parameters:\n    angles: []\n    files: []\n')
+    assert check_params_file(empty, 'node', SPECS) == []
     assert check_params_files(['n', '--ros-args', '--params-file', str(path)], 'node',
                               SPECS) == []
 
@@ -58,7 +61,7 @@ BAD_FILES = [
     (P + '    count: 1.0\n', 'parameter count: expected an integer'),
     (P + '    enabled: 1\n', 'parameter enabled: expected true or false'),
     (P + '    name: 3\n', 'parameter name: expected a string'),
-    (P + '    angles: [1, 2]\n', 'parameter angles: expected a non-empty list of doubles'),
+    (P + '    angles: [1, 2]\n', 'parameter angles: expected a list of doubles'),
     (P + '    rate: .nan\n', 'parameter rate: nan is not a finite'),
     (P + '    use_sim_time: 1\n', 'parameter use_sim_time: expected true or false'),
 ]

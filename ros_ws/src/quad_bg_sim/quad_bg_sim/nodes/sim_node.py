@@ -49,6 +49,9 @@ Published topics (relative names; rate = ``publish_rate``, 500 Hz by default, un
   hip positions (m), from which the gait node's steering derives its envelope.
 - ``robot_description`` (std_msgs/String, transient local, once): URDF of the model
   (quad_bg_sim/urdf.py).
+- ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, about once a wall second; absolute, the
+  ROS convention, status names prefixed with the node's namespace and name): ``sim: real
+  time``, ``sim: commands``, ``sim: watchdog``, ``sim: energy`` (quad_bg_sim/diagnostics.py).
 
 Labelled arrays: ``layout.dim[i].label`` names ``data[i]`` (size 1, stride 1), and a last,
 empty dimension labelled ``stamp=<sec>.<nanosec>`` names the state they belong to (they have no
@@ -62,6 +65,13 @@ is kept only then). Services: ``reset`` (std_srvs/Trigger: back to t = 0 and the
 initial pose, the run record restarts) and ``pause`` (std_srvs/SetBool: true pauses the clock
 and all publishing, false resumes).
 
+Parameters (``sim --help`` lists them): every one has a value and a description. The ones
+marked ``runtime`` in :data:`SPECS` (real_time_factor, current_limit, watchdog_timeout,
+command_grace, command_max_age, marker_rate) change while the node runs, validated by the
+set-parameters callback (a refusal answers with a reason and logs one warning), and sim_info is
+re-published with them; the others are read-only. A real_time_factor set switches between
+paced and lockstep at the next tick, with new deadlines from the state then held.
+
 Commands are held zero-order; the rules for bad ones (rejected or clamped, a throttled one-line
 warning per kind) and the watchdog are quad_bg_sim.command_gate.CommandGate's. An integrator
 failure resets to the initial state with an error (three in a row, each within 1 s of the
@@ -71,7 +81,7 @@ a ``sim_node`` section of timing and command figures) and ``record_file``.
 """
 
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import gc
 import json
 import math
@@ -84,8 +94,10 @@ import time
 import traceback
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
 import numpy as np
+from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
@@ -100,9 +112,9 @@ from visualization_msgs.msg import MarkerArray
 
 from quad_gait.config import config_path
 from quad_gait.gaits import resolve_gait
-from quad_gait.node_support import (declare_parameters, ExecutorThread, fail, init_ros,
-                                    node_defaults, ParameterSpec, PumpedCallbackGroup,
-                                    TopicPump)
+from quad_gait.node_support import (check_runtime_value, declare_parameters, ExecutorThread,
+                                    fail, init_ros, node_defaults, ParameterSpec,
+                                    PumpedCallbackGroup, TopicPump, usage, wants_help)
 from quad_gait.protocol import ns_of_time, read_labelled, stamp_ns
 
 from ..analysis.metrics import compute_metrics
@@ -110,13 +122,14 @@ from ..analysis.run_record import RunRecord, save_record
 from ..bondgraph.integrate import METHODS
 from ..cli.common import check_writable, parse_assignments, USER_ERRORS
 from ..command_gate import CommandGate, Throttle
+from ..diagnostics import sim_statuses, Snapshot
 from ..geometry import hip_height
 from ..messages import description_msg, MarkerBuilder, StateMessages
 from ..models import build_model, MODELS
 from ..observation import advance, Observation, StateSampler
 from ..pacing import FAILURE_WINDOW_NS, LOCKSTEP_WALL_TIMEOUT, Pacer
 from ..plant import Plant
-from ..runner import accuracy_warning, check_steps, control_period_problem
+from ..runner import accuracy_warning, check_steps, control_period_problem, step_limits
 from ..stats import Percentiles
 from ..urdf import urdf_from_model
 
@@ -131,27 +144,34 @@ WARN_PERIOD = 5.0
 STATE_HISTORY_S = 5.0
 # At the end, wall seconds the node waits for its reliable readers to acknowledge every sample.
 ACK_TIMEOUT = 5.0
+# Wall seconds between two diagnostics (DiagnosticArray on /diagnostics, the ROS convention).
+DIAGNOSTICS_PERIOD = 1.0
+DIAGNOSTICS_TOPIC = '/diagnostics'
+# What sim_info reports of the parameters that may change at run time (re-published on a set).
+RUNTIME_INFO = ('real_time_factor', 'current_limit', 'watchdog_timeout', 'command_grace',
+                'command_max_age', 'marker_rate')
 
 SPECS = (
     ParameterSpec('model', 'string', f'model id ({", ".join(MODELS)})'),
     ParameterSpec('params_files', 'string_array',
-                  "parameter tables replacing the model's own", optional=True),
+                  "parameter tables replacing the model's own; [] = the model's"),
     ParameterSpec('parameter_overrides', 'string_array',
-                  'single parameter values, NAME=VALUE', optional=True),
+                  'single parameter values, NAME=VALUE; [] = none'),
     ParameterSpec('method', 'string', f'integrator ({", ".join(METHODS)})'),
     ParameterSpec('physics_step', 'double', 'integrator step, s', 1e-5, 0.01),
     ParameterSpec('publish_rate', 'double',
                   'state topics per second, Hz; the period is a whole number of physics steps',
                   1.0, 5000.0),
     ParameterSpec('marker_rate', 'double', 'robot_markers per wall second, Hz; 0 = none',
-                  0.0, 200.0),
+                  0.0, 200.0, runtime=True),
     ParameterSpec('real_time_factor', 'double',
-                  'simulated s per wall s; 0 = lockstep with the motor_currents', 0.0, 1000.0),
+                  'simulated s per wall s; 0 = lockstep with the motor_currents', 0.0, 1000.0,
+                  runtime=True),
     ParameterSpec('initial_gait', 'string',
                   "gait whose starting pose the joints start in; '' = the model's default"),
     ParameterSpec('initial_angles', 'double_array',
-                  "initial link angles, rad, joint order (replaces initial_gait's pose)",
-                  optional=True),
+                  "initial link angles, rad, joint order (replaces initial_gait's pose); "
+                  "[] = initial_gait's"),
     ParameterSpec('wait_for_commands', 'bool',
                   'hold the clock at t = 0 until the first valid motor_currents'),
     ParameterSpec('wait_for_subscribers', 'integer',
@@ -162,15 +182,15 @@ SPECS = (
                   'odom one more per gait node)'),
     ParameterSpec('watchdog_timeout', 'double',
                   'no valid command for this long (wall or sim time) -> zero currents, s',
-                  1e-3, 60.0),
+                  1e-3, 60.0, runtime=True),
     ParameterSpec('current_limit', 'double', 'commands beyond this magnitude are clamped, A',
-                  1e-6, 1e12),
+                  1e-6, 1e12, runtime=True),
     ParameterSpec('command_grace', 'double',
                   'fraction of a period a tick waits for the answer to the latest state',
-                  0.0, 1.0),
+                  0.0, 1.0, runtime=True),
     ParameterSpec('command_max_age', 'double',
                   'a command answering a state older than this (sim time) is stale, s',
-                  0.0, 60.0),
+                  0.0, 60.0, runtime=True),
     ParameterSpec('duration', 'double',
                   'simulated seconds to run, then write the files and exit; 0 = until stopped',
                   0.0, 1e7),
@@ -384,14 +404,7 @@ class SimNode(Node):
         self.create_service(Trigger, 'reset', self._on_reset)
         self.create_service(SetBool, 'pause', self._on_pause)
         self.pub_description.publish(description_msg(urdf_from_model(model)))
-        self.pub_info.publish(String(data=json.dumps({
-            'model': model.name, 'tables': list(model.tables),
-            'parameters': dict(model.parameters), 'physics_step_s': s.physics_step,
-            'control_period_s': s.substeps * s.physics_step, 'method': s.method,
-            'body_mass_kg': model.parameters.get('M_b'),
-            'gravity': model.parameters.get('g', 9.81),
-            'link_lengths': dict(model.link_lengths),
-            'hips': {leg: list(h) for leg, h in model.hips.items()}})))
+        self._publish_info()
         self._state_publishers = [p for p in (self.pub_clock, self.pub_joints, self.pub_odom,
                                               self.pub_contacts, self.pub_power,
                                               self.pub_energy) if p is not None]
@@ -420,6 +433,108 @@ class SimNode(Node):
                            self.gate)
         self._new_record()
         self._thread = threading.Thread(target=self._run, name='physics', daemon=True)
+        # Health, about once a wall second (the executor's timer), and the runtime parameters.
+        self.pub_diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
+        self._energy_tolerance = step_limits(model.name).energy_tolerance
+        self._snapshot: Snapshot | None = None
+        self._waiting = self._waits()
+        self.create_timer(DIAGNOSTICS_PERIOD, self.publish_diagnostics)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+    # -- runtime parameters, sim_info, diagnostics (executor thread) --------------------------
+    def _publish_info(self) -> None:
+        s, model = self.settings, self.model
+        self.pub_info.publish(String(data=json.dumps({
+            'model': model.name, 'tables': list(model.tables),
+            'parameters': dict(model.parameters), 'physics_step_s': s.physics_step,
+            'control_period_s': s.substeps * s.physics_step, 'method': s.method,
+            'body_mass_kg': model.parameters.get('M_b'),
+            'gravity': model.parameters.get('g', 9.81),
+            'link_lengths': dict(model.link_lengths),
+            'hips': {leg: list(h) for leg, h in model.hips.items()},
+            'publish_rate_hz': s.publish_rate,
+            'runtime': {name: getattr(s, name) for name in RUNTIME_INFO}})))
+
+    def _on_set_parameters(self, parameters) -> SetParametersResult:
+        """Validate and apply a set of runtime parameters (rclpy refuses the read-only ones)."""
+        specs = {spec.name: spec for spec in SPECS}
+        changes = {}
+        for param in parameters:
+            spec = specs.get(param.name)
+            if spec is None:
+                continue            # rclpy's own (use_sim_time, ...)
+            problem = check_runtime_value(spec, param.value)
+            if problem:
+                self.get_logger().warning(f'parameter set refused: {problem}')
+                return SetParametersResult(successful=False, reason=problem)
+            changes[param.name] = param.value
+        if changes:
+            self.apply_runtime(changes)
+        return SetParametersResult(successful=True)
+
+    def apply_runtime(self, changes: dict[str, Any]) -> None:
+        """Make validated runtime parameter values take effect, and report them."""
+        old = self.settings
+        s = self.settings = replace(old, **changes)
+        gate = self.gate
+        gate.current_limit = float(s.current_limit)
+        gate.watchdog_timeout = float(s.watchdog_timeout)
+        gate.max_age_ns = ns_of_time(s.command_max_age)
+        self.pacer.command_grace = s.command_grace
+        if s.real_time_factor != old.real_time_factor or \
+                s.watchdog_timeout != old.watchdog_timeout:
+            # The pace changes between ticks, in the physics thread.
+            self._requests.put(('retime', s.real_time_factor, threading.Event(), {}))
+        self.get_logger().info('parameters set: ' + ', '.join(
+            f'{k} = {v:g}' for k, v in sorted(changes.items())))
+        self._publish_info()
+
+    def _retime(self, rtf: float) -> None:
+        # Paced <-> lockstep, or another pace: new deadlines from the state held now.
+        pacer, lockstep = self.pacer, rtf == 0.0
+        pacer.lockstep = lockstep
+        pacer.rate = rtf if not lockstep else 1.0
+        self.gate.wall_timeout = LOCKSTEP_WALL_TIMEOUT if lockstep else \
+            self.settings.watchdog_timeout
+        self._anchor()
+        self._run_start, self._run_wall0 = time.monotonic(), self._run_wall
+        self.get_logger().info('now ' + ('lockstep' if lockstep else
+                                         f'real-time factor {rtf:g}'))
+
+    def snapshot(self) -> Snapshot:
+        """Take the counters the diagnostics are judged on (any thread)."""
+        s, gate, obs = self.settings, self.gate, self._obs
+        state = 'paused' if self.pacer.paused else ('waiting' if self._waiting else 'running')
+        return Snapshot(
+            wall=time.monotonic(), sim_s=obs.ns * 1e-9, state=state,
+            real_time_factor=s.real_time_factor, ticks=self.stats['ticks'],
+            overruns=self.stats['overruns'], late_commands=self.stats['late_commands'],
+            accepted=gate.accepted, rejected=dict(gate.counts),
+            current_limit=gate.current_limit, has_command=gate.has_command,
+            tripped=gate.tripped, trips=gate.trips, watchdog_timeout=gate.watchdog_timeout,
+            residual=float(obs.residual),
+            energies=dict(zip(self.plant.power_names, map(float, obs.energies))),
+            stored_change=float(obs.stored_change), energy_tolerance=self._energy_tolerance,
+            integrator_failures=self.stats['integrator_failures'])
+
+    def publish_diagnostics(self) -> None:
+        """Publish the statuses of quad_bg_sim.diagnostics on ``/diagnostics``."""
+        if getattr(self, '_obs', None) is None:
+            return                  # no state yet
+        now = self.snapshot()
+        before, self._snapshot = self._snapshot, now
+        if before is not None and (before.state != 'running' or now.sim_s < before.sim_s):
+            before = None           # no pace across a wait, a pause or a reset
+        msg = DiagnosticArray()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        hardware = self.get_fully_qualified_name()
+        prefix = hardware.lstrip('/')
+        for status in sim_statuses(prefix, now, before):
+            msg.status.append(DiagnosticStatus(
+                level=bytes([status.level]), name=status.name, message=status.message,
+                hardware_id=hardware,
+                values=[KeyValue(key=k, value=v) for k, v in status.values]))
+        self.pub_diagnostics.publish(msg)
 
     # -- record ---------------------------------------------------------------------------
     def _new_record(self) -> None:
@@ -603,6 +718,8 @@ class SimNode(Node):
             if kind == 'reset':
                 self._reset()
                 box['message'] = 'reset to t = 0 and the initial pose'
+            elif kind == 'retime':
+                self._retime(value)
             elif kind == 'pause':
                 if value and not self.pacer.paused:
                     self.pacer.pause()
@@ -843,8 +960,27 @@ class SimNode(Node):
             self.get_logger().info(f'metrics written to {s.metrics_file}')
 
 
+TOPICS_HELP = """Topics (relative names; a namespace or remapping moves them):
+  publishes  clock, joint_states, odom, foot_contacts, motor_power, energy (publish_rate),
+             robot_markers (marker_rate), sim_info and robot_description (transient local),
+             /diagnostics (diagnostic_msgs/DiagnosticArray, about 1 Hz of wall time)
+  subscribes motor_currents, joint_references (only with metrics_file or record_file)
+  services   reset (std_srvs/Trigger), pause (std_srvs/SetBool)"""
+
+
+def help_text(prog: str = 'sim') -> str:
+    """Return the usage of the ``sim`` executable (``sim --help``)."""
+    defaults = node_defaults(config_path(DEFAULTS_FILE, 'quad_bg_sim'), NODE_NAME)
+    return usage(prog, 'The bond-graph plant stepped in real time (or lockstep) behind ROS 2 '
+                 'topics; the defaults are config/sim.yaml of quad_bg_sim.', SPECS, defaults,
+                 TOPICS_HELP, NODE_NAME).replace('<package>', 'quad_bg_sim')
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the simulator node until SIGINT/SIGTERM or the end of ``duration``."""
+    if wants_help(argv):
+        print(help_text(), end='')
+        return 0
     sys.setswitchinterval(SWITCH_INTERVAL)
     init_ros('sim', argv, NODE_NAME, SPECS, signal_handler_options=SignalHandlerOptions.NO)
     node = None

@@ -27,6 +27,14 @@ Topics (names relative, so namespaces and remapping work):
   ``wz_achieved`` (odometry over the last step), ``stride_left``, ``stride_right``,
   ``frequency``, ``heading_hold`` (0 or 1).
 
+Parameters (``gait --help`` lists them): the placeholders of config/gait_node.yaml ('' and 0 =
+the data files' value) are declared resolved, so ``ros2 param get``/``dump`` show the values the
+node runs with and a dump restarts the same configuration. natural_frequency, damping_ratio,
+current_limit, heading_hold and cmd_vel_timeout change at run time (validated by the
+set-parameters callback, which answers a refusal with a reason; gait_info is re-published);
+the others, gait included (the gaits start from different poses: a switch would jump the
+reference), are read-only.
+
 The schedule is evaluated at the state's stamp minus ``start_delay``, so the gait follows the
 simulation clock whatever the real-time factor. Stopping this node leaves the simulator safe:
 its watchdog zeroes the currents when the commands stop.
@@ -41,6 +49,7 @@ import time
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
+from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -52,9 +61,9 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 from quad_gait.config import config_path
 from quad_gait.controller import GaitController, servo_builder
 from quad_gait.gaits import resolve_gait
-from quad_gait.node_support import (declare_parameters, ExecutorThread, fail, init_ros,
-                                    node_defaults, ParameterSpec, PumpedCallbackGroup,
-                                    TopicPump)
+from quad_gait.node_support import (check_runtime_value, declare_parameters, ExecutorThread,
+                                    fail, init_ros, node_defaults, ParameterSpec,
+                                    PumpedCallbackGroup, TopicPump, usage, wants_help)
 from quad_gait.protocol import (cdr_stamp_ns, labelled_array, labelled_layout_dims, stamp_ns,
                                 yaw_of)
 from quad_gait.servo import load_servo
@@ -67,13 +76,16 @@ NODE_NAME = 'gait'
 WARN_PERIOD = 5.0
 
 SPECS = (
-    ParameterSpec('gait', 'string', 'gait name from quad_gait config/gaits.yaml'),
+    ParameterSpec('gait', 'string', 'gait name from quad_gait config/gaits.yaml (the gaits '
+                  'start from different poses: fixed at start-up)'),
     ParameterSpec('model', 'string', "model id the simulator runs; '' = the gait's first model"),
     ParameterSpec('natural_frequency', 'double',
-                  'servo closed-loop natural frequency, rad/s; 0 = servo.yaml', 0.0, 1e4),
-    ParameterSpec('damping_ratio', 'double', 'servo damping ratio; 0 = servo.yaml', 0.0, 100.0),
+                  'servo closed-loop natural frequency, rad/s; 0 = servo.yaml', 0.0, 1e4,
+                  runtime=True),
+    ParameterSpec('damping_ratio', 'double', 'servo damping ratio; 0 = servo.yaml', 0.0, 100.0,
+                  runtime=True),
     ParameterSpec('current_limit', 'double', 'command magnitude limit, A; 0 = servo.yaml',
-                  0.0, 1e9),
+                  0.0, 1e9, runtime=True),
     ParameterSpec('step_period', 'double', "duration of one step, s; 0 = the knot table's",
                   0.0, 100.0),
     ParameterSpec('start_delay', 'double',
@@ -82,14 +94,16 @@ SPECS = (
     ParameterSpec('gait_file', 'string', "gaits YAML file; '' = the package's"),
     ParameterSpec('servo_file', 'string', "servo YAML file; '' = the package's"),
     ParameterSpec('heading_hold', 'mode',
-                  "heading loop: 'auto' (on from the first command), 'on' or 'off'"),
+                  "heading loop: 'auto' (on from the first command), 'on' or 'off'",
+                  runtime=True),
     ParameterSpec('cmd_vel_timeout', 'double',
                   'a cmd_vel older than this (s, wall clock) brings the robot to rest; 0 = never',
-                  0.0, 1e6),
+                  0.0, 1e6, runtime=True),
     ParameterSpec('cmd_vel_stamped', 'bool', 'cmd_vel is geometry_msgs/TwistStamped'),
     ParameterSpec('cmd_vel_profile', 'string',
                   "velocity profile YAML played on the simulation clock; '' = cmd_vel"),
 )
+SERVO_GAINS = ('natural_frequency', 'damping_ratio', 'current_limit')
 STEERING_LABELS = ('vx_commanded', 'wz_commanded', 'vx_clamped', 'wz_clamped', 'vx_achieved',
                    'wz_achieved', 'stride_left', 'stride_right', 'frequency', 'heading_hold')
 
@@ -106,14 +120,14 @@ class GaitNode(Node):
         defaults = node_defaults(config_path(DEFAULTS_FILE), NODE_NAME)
         if default_gait is not None:
             defaults['gait'] = default_gait
-        p = declare_parameters(self, SPECS, defaults)
-        gait, model = resolve_gait(p['gait'], p['model'], gait_file=p['gait_file'] or None,
-                                   mirrored=p['mirrored'])
+        resolved = {}
+        p = declare_parameters(self, SPECS, defaults,
+                               resolve=lambda values: _resolve(values, resolved))
+        gait, model = resolved['gait'], p['model']
         build = servo_builder(model, p['servo_file'] or None, p['natural_frequency'],
                               p['damping_ratio'], p['current_limit'])
-        # Check the servo data for this model now: a bad model id fails at start-up.
-        load_servo(model, _servo_joints(model, p['servo_file'] or None), p['servo_file'] or None)
-        period = p['step_period'] or gait.period
+        period = p['step_period']
+        self._p = p
         self.controller = GaitController(gait, build, period, p['start_delay'])
         self.model = model
         if p['heading_hold'] not in HEADING_HOLD_MODES:
@@ -146,11 +160,7 @@ class GaitNode(Node):
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         # What a bag needs to know of this gait: its name, legs and servo settings (JSON).
         self._info = self.create_publisher(String, 'gait_info', latched)
-        self._info.publish(String(data=json.dumps({
-            'gait': gait.name, 'gait_description': gait.describe(), 'mirrored': p['mirrored'],
-            'step_period_s': period, 'start_delay_s': p['start_delay'],
-            'natural_frequency': p['natural_frequency'], 'damping_ratio': p['damping_ratio'],
-            'current_limit': p['current_limit']})))
+        self._publish_info()
         self._steering_pub = self.create_publisher(Float64MultiArray, 'steering', 10)
         self.create_subscription(String, 'sim_info', self._on_sim_info, latched)
         if self._profile is None:
@@ -173,6 +183,61 @@ class GaitNode(Node):
             f"{p['start_delay']:g} s; {gait.note}")
         for line in gait.describe().splitlines():
             self.get_logger().info(line)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+    # -- runtime parameters (executor thread) -----------------------------------------------
+    def _publish_info(self) -> None:
+        p, gait = self._p, self.controller.gait
+        self._info.publish(String(data=json.dumps({
+            'gait': gait.name, 'gait_description': gait.describe(), 'mirrored': p['mirrored'],
+            'model': self.model, 'step_period_s': p['step_period'],
+            'start_delay_s': p['start_delay'], 'natural_frequency': p['natural_frequency'],
+            'damping_ratio': p['damping_ratio'], 'current_limit': p['current_limit'],
+            'heading_hold': self.heading_mode, 'cmd_vel_timeout_s': self.cmd_vel_timeout})))
+
+    def _on_set_parameters(self, parameters) -> SetParametersResult:
+        """Validate and apply runtime parameters (rclpy refuses the read-only ones)."""
+        specs = {spec.name: spec for spec in SPECS}
+        changes = {}
+        for param in parameters:
+            spec = specs.get(param.name)
+            if spec is None:
+                continue            # rclpy's own (use_sim_time, ...)
+            value = param.value
+            problem = check_runtime_value(spec, value)
+            if problem is None and spec.kind == 'mode':
+                value = 'on' if value is True else 'off' if value is False else value
+                if value not in HEADING_HOLD_MODES:
+                    problem = f'{spec.name}: expected one of {", ".join(HEADING_HOLD_MODES)}, ' \
+                              f'got {param.value!r}'
+            if problem is None and spec.name in SERVO_GAINS and value == 0.0:
+                problem = f'{spec.name}: 0 (= servo.yaml) is for start-up only: give the value'
+            if problem:
+                self.get_logger().warning(f'parameter set refused: {problem}')
+                return SetParametersResult(successful=False, reason=problem)
+            changes[spec.name] = value
+        if not changes:
+            return SetParametersResult(successful=True)
+        p = dict(self._p, **changes)
+        if any(name in SERVO_GAINS for name in changes):
+            build = servo_builder(self.model, p['servo_file'] or None, p['natural_frequency'],
+                                  p['damping_ratio'], p['current_limit'])
+            c = self.controller
+            # Swapped whole: the pump thread takes either servo, never half of one.
+            servo = build(c.joints) if c.joints else None
+            c._servo_for = build
+            if servo is not None:
+                c.servo = servo
+        self.heading_mode = p['heading_hold']
+        self.cmd_vel_timeout = p['cmd_vel_timeout']
+        steering = self.controller.steering
+        if 'heading_hold' in changes and steering is not None and self.heading_mode != 'auto':
+            steering.hold_heading(self.heading_mode == 'on')
+        self._p = p
+        self.get_logger().info('parameters set: ' + ', '.join(
+            f'{k} = {v}' for k, v in sorted(changes.items())))
+        self._publish_info()
+        return SetParametersResult(successful=True)
 
     def _warn(self, kind: str, message: str) -> None:
         now = self.get_clock().now().nanoseconds * 1e-9
@@ -342,6 +407,25 @@ class GaitNode(Node):
                                                   np.array(values, dtype=float), ns))
 
 
+def _resolve(values: dict, out: dict) -> dict:
+    """
+    Return the values the node runs with in place of the placeholders ('' and 0).
+
+    The model ('' = the gait's first), the servo gains and limit (0 = servo.yaml's for the
+    model), the step period (0 = the knot table's). ``out['gait']`` receives the gait.
+    """
+    servo_file = values['servo_file'] or None
+    gait, model = resolve_gait(values['gait'], values['model'],
+                               gait_file=values['gait_file'] or None, mirrored=values['mirrored'])
+    # Check the servo data for this model now: a bad model id fails at start-up.
+    gains = load_servo(model, _servo_joints(model, servo_file), servo_file).gains
+    out['gait'] = gait
+    final = {'model': model, 'step_period': values['step_period'] or float(gait.period)}
+    for name in SERVO_GAINS:
+        final[name] = values[name] or float(getattr(gains, name))
+    return {k: v for k, v in final.items() if v != values[k]}
+
+
 def _servo_joints(model: str, servo_file: str | None) -> tuple[str, ...]:
     # The joints servo.yaml lists for the model: enough to check the model's data at start-up.
     from quad_gait.config import load_yaml
@@ -356,8 +440,30 @@ def _servo_joints(model: str, servo_file: str | None) -> tuple[str, ...]:
     return tuple(mus)
 
 
+TOPICS_HELP = """Topics (relative names; a namespace or remapping moves them):
+  subscribes joint_states, odom, sim_info, cmd_vel (geometry_msgs/Twist; TwistStamped with
+             cmd_vel_stamped; none with cmd_vel_profile)
+  publishes  motor_currents (one per joint_states), joint_references, steering, gait_info
+             (transient local)"""
+
+
+def help_text(prog: str = 'gait', gait: str | None = None) -> str:
+    """Return the usage of a gait executable (``gait --help``, ``trot --help``, ...)."""
+    defaults = node_defaults(config_path(DEFAULTS_FILE), NODE_NAME)
+    if gait is not None:
+        defaults['gait'] = gait
+    what = f"the gait '{gait}'" if gait is not None else 'the gait of parameter gait'
+    return usage(prog, f'Answers every joint_states with the motor currents of {what}; the '
+                 "defaults are config/gait_node.yaml of quad_gait ('' and 0 = the data files', "
+                 'shown resolved by ros2 param get).', SPECS, defaults, TOPICS_HELP,
+                 NODE_NAME).replace('<package>', 'quad_gait')
+
+
 def main(argv: list[str] | None = None, gait: str | None = None, prog: str = 'gait') -> int:
     """Run the gait node (``gait`` fixes the executable's gait)."""
+    if wants_help(argv):
+        print(help_text(prog, gait), end='')
+        return 0
     init_ros(prog, argv, NODE_NAME, SPECS)
     node = None
     spinner = None
