@@ -117,7 +117,8 @@ def test_a_runtime_set_changes_the_sim_and_refusals_have_reasons(tmp_path):
             probe.wait_for('sim_info')
             assert _latest_json(probe, 'sim_info')['runtime']['current_limit'] == 40000.0
             # A limit the trot's servo exceeds: the sim clamps (its log says so) and reports it.
-            result = client.set_value('current_limit', 5.0)
+            # An integer, as `ros2 param set /sim current_limit 5` sends it: taken as 5.0.
+            result = client.set_value('current_limit', 5)
             assert result.successful, result.reason
             wait_until(lambda: _latest_json(probe, 'sim_info')['runtime']['current_limit']
                        == 5.0, 10, 'sim_info with the new limit')
@@ -177,7 +178,7 @@ def test_a_runtime_set_changes_the_gait_node(tmp_path):
                      probe.received['motor_currents'][-150:]]
             assert max(peaks) <= 3.0 + 1e-9 and max(peaks) > 2.9, max(peaks)
             for name, value in (('natural_frequency', 100.0), ('damping_ratio', 0.9),
-                                ('heading_hold', 'off'), ('cmd_vel_timeout', 1.0)):
+                                ('heading_hold', False), ('cmd_vel_timeout', 1.0)):
                 result = client.set_value(name, value)
                 assert result.successful, (name, result.reason)
             info = _latest_json(probe, 'gait_info')
@@ -195,6 +196,8 @@ def test_a_runtime_set_changes_the_gait_node(tmp_path):
             assert 'parameter set refused: heading_hold' in gait.text()
             values = client.values()
             assert values['gait'] == 'trot' and values['natural_frequency'] == 100.0
+            # `ros2 param set /gait heading_hold off` sends a boolean (YAML): stored as the word.
+            assert values['heading_hold'] == 'off'
             probe.clear()
             probe.wait_for('motor_currents', 10)
         assert 'Traceback' not in gait.log.read_text()

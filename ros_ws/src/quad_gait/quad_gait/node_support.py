@@ -161,6 +161,9 @@ def declare_parameters(node: Node, specs: Sequence[ParameterSpec],
     final = dict(resolve(values)) if resolve is not None else {}
     by_name = {s.name: s for s in specs}
     for spec in specs:
+        if spec.kind == 'mode' and node.get_parameter(spec.name).value != values[spec.name]:
+            final.setdefault(spec.name, values[spec.name])      # on/off read as booleans
+    for spec in specs:
         if spec.kind.endswith('_array') and not values[spec.name]:
             final.setdefault(spec.name, [])
     for name, value in final.items():
@@ -178,6 +181,28 @@ def declare_parameters(node: Node, specs: Sequence[ParameterSpec],
 def _reason(name: str, exc: Exception) -> str:
     # rclpy's "Invalid parameter value (...) for parameter. Reason: Parameter x ...: value".
     return str(exc).split('Reason: ', 1)[-1].rsplit(':', 1)[0].replace(f'Parameter {name} ', '')
+
+
+def normalizer(specs: Sequence[ParameterSpec]) -> Callable[[list], list]:
+    """
+    Return a pre-set-parameters callback that gives a set the parameters' own types.
+
+    ``ros2 param set /sim current_limit 5`` sends an integer: it becomes the double 5.0 (rclpy
+    would refuse it for the type); a ``mode`` given as a YAML boolean (``off``) becomes the word.
+    """
+    kinds = {spec.name: spec.kind for spec in specs}
+
+    def normalize(parameters: list) -> list:
+        out = []
+        for param in parameters:
+            kind, value = kinds.get(param.name), param.value
+            if kind == 'double' and isinstance(value, int) and not isinstance(value, bool):
+                param = Parameter(param.name, Parameter.Type.DOUBLE, float(value))
+            elif kind == 'mode' and isinstance(value, bool):
+                param = Parameter(param.name, Parameter.Type.STRING, _mode(param.name, value))
+            out.append(param)
+        return out
+    return normalize
 
 
 def check_runtime_value(spec: ParameterSpec, value: Any) -> str | None:
@@ -208,8 +233,10 @@ def usage(prog: str, summary: str, specs: Sequence[ParameterSpec], defaults: Map
             rng = f' [{"-inf" if spec.low is None else f"{spec.low:g}"}, ' \
                   f'{"inf" if spec.high is None else f"{spec.high:g}"}]'
         kind = spec.kind.replace('_', ' ')
+        shown = ('true' if default else 'false') if isinstance(default, bool) else \
+            repr(default)
         lines.append(f'  {spec.name}{" *" if spec.runtime else ""} ({kind}{rng}, default '
-                     f'{default!r})')
+                     f'{shown})')
         lines.append(f'      {spec.description}')
     lines += ['', topics.rstrip(), '',
               'Examples:',

@@ -113,8 +113,9 @@ from visualization_msgs.msg import MarkerArray
 from quad_gait.config import config_path
 from quad_gait.gaits import resolve_gait
 from quad_gait.node_support import (check_runtime_value, declare_parameters, ExecutorThread,
-                                    fail, init_ros, node_defaults, ParameterSpec,
-                                    PumpedCallbackGroup, TopicPump, usage, wants_help)
+                                    fail, init_ros, node_defaults, normalizer,
+                                    ParameterSpec, PumpedCallbackGroup, TopicPump, usage,
+                                    wants_help)
 from quad_gait.protocol import ns_of_time, read_labelled, stamp_ns
 
 from ..analysis.metrics import compute_metrics
@@ -439,6 +440,7 @@ class SimNode(Node):
         self._snapshot: Snapshot | None = None
         self._waiting = self._waits()
         self.create_timer(DIAGNOSTICS_PERIOD, self.publish_diagnostics)
+        self.add_pre_set_parameters_callback(normalizer(SPECS))
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
     # -- runtime parameters, sim_info, diagnostics (executor thread) --------------------------

@@ -62,8 +62,9 @@ from quad_gait.config import config_path
 from quad_gait.controller import GaitController, servo_builder
 from quad_gait.gaits import resolve_gait
 from quad_gait.node_support import (check_runtime_value, declare_parameters, ExecutorThread,
-                                    fail, init_ros, node_defaults, ParameterSpec,
-                                    PumpedCallbackGroup, TopicPump, usage, wants_help)
+                                    fail, init_ros, node_defaults, normalizer,
+                                    ParameterSpec, PumpedCallbackGroup, TopicPump, usage,
+                                    wants_help)
 from quad_gait.protocol import (cdr_stamp_ns, labelled_array, labelled_layout_dims, stamp_ns,
                                 yaw_of)
 from quad_gait.servo import load_servo
@@ -183,6 +184,7 @@ class GaitNode(Node):
             f"{p['start_delay']:g} s; {gait.note}")
         for line in gait.describe().splitlines():
             self.get_logger().info(line)
+        self.add_pre_set_parameters_callback(normalizer(SPECS))
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
     # -- runtime parameters (executor thread) -----------------------------------------------
