@@ -17,6 +17,7 @@ from param_client import ParamClient  # noqa: E402,I100
 
 from quad_bg_sim.diagnostics import (ERROR, OK, sim_statuses, Snapshot,  # noqa: E402,I100
                                      WARN)
+from quad_gait.diagnostics import gait_statuses, GaitSnapshot  # noqa: E402,I100
 
 NAMES = ('sim: real time', 'sim: commands', 'sim: watchdog', 'sim: energy')
 
@@ -65,6 +66,18 @@ def test_rejections_before_the_last_period_no_longer_warn():
     now = _snapshot(rejected={'over_limit': 3})
     status = {s.name: s for s in sim_statuses('sim', now, before)}['sim: commands']
     assert status.level == OK and ('clamped over_limit', '3') in status.values
+
+
+def test_gait_node_statuses():
+    before = GaitSnapshot(answered=500, saturated=2, current_limit=40000.0,
+                          problems={'clamped': 1})
+    quiet = gait_statuses('gait', GaitSnapshot(1000, 2, 40000.0, {'clamped': 1}), before)
+    assert [(level, name) for level, name, _, _ in quiet] == [(OK, 'gait: servo'),
+                                                              (OK, 'gait: inputs')]
+    busy = gait_statuses('gait', GaitSnapshot(1000, 40, 40000.0, {'clamped': 1, 'joints': 3}),
+                         before)
+    assert busy[0][0] == WARN and '38 of 500 answers at the current limit' in busy[0][2]
+    assert busy[1][0] == WARN and '3 joints' in busy[1][2]
 
 
 def _statuses(probe):

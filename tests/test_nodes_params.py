@@ -160,8 +160,10 @@ def test_a_runtime_set_changes_the_gait_node(tmp_path):
     domain = 83
     sim = _sim(tmp_path, domain, *params(model='quad'))
     gait = NodeProcess(executable('quad_gait', 'trot'), domain, tmp_path / 'trot.log')
+    from diagnostic_msgs.msg import DiagnosticArray
     probe = Probe(domain, {'gait_info': String, 'motor_currents': Float64MultiArray,
-                           'joint_states': JointState}, latched=['gait_info'])
+                           'joint_states': JointState, '/diagnostics': DiagnosticArray},
+                  latched=['gait_info'])
     try:
         with processes(sim, gait):
             sim.wait_for_log('clock running', 180)
@@ -177,6 +179,13 @@ def test_a_runtime_set_changes_the_gait_node(tmp_path):
             peaks = [max(abs(v) for v in msg.data) for _, msg in
                      probe.received['motor_currents'][-150:]]
             assert max(peaks) <= 3.0 + 1e-9 and max(peaks) > 2.9, max(peaks)
+            # ... and its diagnostics say the servo saturates.
+            n = len(probe.received['/diagnostics'])
+            probe.wait_for('/diagnostics', n + 4, 30)
+            servo = [st for _, m in probe.received['/diagnostics'][n:] for st in m.status
+                     if st.name == 'gait: servo']
+            assert servo and servo[-1].level == b'\x01', servo
+            assert 'at the current limit 3 A' in servo[-1].message, servo[-1]
             for name, value in (('natural_frequency', 100.0), ('damping_ratio', 0.9),
                                 ('heading_hold', False), ('cmd_vel_timeout', 1.0)):
                 result = client.set_value(name, value)

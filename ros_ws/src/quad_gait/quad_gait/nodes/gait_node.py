@@ -26,6 +26,10 @@ Topics (names relative, so namespaces and remapping work):
   received), ``vx_clamped``, ``wz_clamped`` (what the envelope lets through), ``vx_achieved``,
   ``wz_achieved`` (odometry over the last step), ``stride_left``, ``stride_right``,
   ``frequency``, ``heading_hold`` (0 or 1).
+- publishes ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, once a wall second; absolute,
+  the ROS convention): ``gait: servo`` (WARN when answers hit the current limit) and
+  ``gait: inputs`` (WARN when joint_states were refused or cmd_vel clamped or ignored), see
+  quad_gait/diagnostics.py.
 
 Parameters (``gait --help`` lists them): the placeholders of config/gait_node.yaml ('' and 0 =
 the data files' value) are declared resolved, so ``ros2 param get``/``dump`` show the values the
@@ -46,6 +50,7 @@ import math
 import sys
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
@@ -60,6 +65,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 
 from quad_gait.config import config_path
 from quad_gait.controller import GaitController, servo_builder
+from quad_gait.diagnostics import gait_statuses, GaitSnapshot
 from quad_gait.gaits import resolve_gait
 from quad_gait.node_support import (check_runtime_value, declare_parameters, ExecutorThread,
                                     fail, init_ros, node_defaults, normalizer,
@@ -179,6 +185,12 @@ class GaitNode(Node):
         self._dims: list[MultiArrayDimension] = []
         self._refused: dict[tuple[str, ...], str] = {}
         self.answered = 0
+        # For the diagnostics: answers at the current limit, and every warning by kind.
+        self.saturated = 0
+        self.problems: dict[str, int] = {}
+        self._snapshot: GaitSnapshot | None = None
+        self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_timer(1.0, self.publish_diagnostics)
         self.get_logger().info(
             f"gait '{gait.name}' on model '{model}', step period {period:g} s, start delay "
             f"{p['start_delay']:g} s; {gait.note}")
@@ -187,12 +199,27 @@ class GaitNode(Node):
         self.add_pre_set_parameters_callback(normalizer(SPECS))
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-    # -- runtime parameters (executor thread) -----------------------------------------------
+    # -- runtime parameters and diagnostics (executor thread) ---------------------------------
+    def publish_diagnostics(self) -> None:
+        """Publish the statuses of quad_gait.diagnostics on ``/diagnostics``."""
+        servo = self.controller.servo
+        limit = servo.gains.current_limit if servo is not None else self._p['current_limit']
+        now = GaitSnapshot(self.answered, self.saturated, limit, dict(self.problems))
+        before, self._snapshot = self._snapshot, now
+        hardware = self.get_fully_qualified_name()
+        msg = DiagnosticArray()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        for level, name, message, values in gait_statuses(hardware.lstrip('/'), now, before):
+            msg.status.append(DiagnosticStatus(
+                level=bytes([level]), name=name, message=message, hardware_id=hardware,
+                values=[KeyValue(key=k, value=v) for k, v in values]))
+        self._diagnostics.publish(msg)
+
     def _publish_info(self) -> None:
         p, gait = self._p, self.controller.gait
         self._info.publish(String(data=json.dumps({
             'gait': gait.name, 'gait_description': gait.describe(), 'mirrored': p['mirrored'],
-            'model': self.model, 'step_period_s': p['step_period'],
+            'step_period_s': p['step_period'],
             'start_delay_s': p['start_delay'], 'natural_frequency': p['natural_frequency'],
             'damping_ratio': p['damping_ratio'], 'current_limit': p['current_limit'],
             'heading_hold': self.heading_mode, 'cmd_vel_timeout_s': self.cmd_vel_timeout})))
@@ -242,6 +269,7 @@ class GaitNode(Node):
         return SetParametersResult(successful=True)
 
     def _warn(self, kind: str, message: str) -> None:
+        self.problems[kind] = self.problems.get(kind, 0) + 1
         now = self.get_clock().now().nanoseconds * 1e-9
         if now - self._last_warning.get(kind, -math.inf) >= WARN_PERIOD:
             self._last_warning[kind] = now
@@ -301,6 +329,9 @@ class GaitNode(Node):
         refs.velocity = rate.tolist()
         self._references.publish(refs)
         self.answered += 1
+        limit = c.servo.gains.current_limit
+        if currents.size and float(np.max(np.abs(currents))) >= limit * (1 - 1e-12):
+            self.saturated += 1
 
     # -- steering ---------------------------------------------------------------------------
     def _on_sim_info(self, msg: String) -> None:
@@ -446,7 +477,7 @@ TOPICS_HELP = """Topics (relative names; a namespace or remapping moves them):
   subscribes joint_states, odom, sim_info, cmd_vel (geometry_msgs/Twist; TwistStamped with
              cmd_vel_stamped; none with cmd_vel_profile)
   publishes  motor_currents (one per joint_states), joint_references, steering, gait_info
-             (transient local)"""
+             (transient local), /diagnostics (about 1 Hz of wall time)"""
 
 
 def help_text(prog: str = 'gait', gait: str | None = None) -> str:
