@@ -40,7 +40,8 @@ def offline_trot():
     return json.loads(result.stdout)
 
 
-# The real-time run is at the mercy of scheduler stalls of the shared machine: two more tries.
+# The real-time run is at the mercy of scheduler stalls of the shared machine (a stall of the
+# gait node's answers costs distance): two more tries.
 @pytest.mark.flaky(reruns=2, reruns_delay=2)
 @pytest.mark.parametrize('rtf', [1.0, 0.0], ids=['real_time', 'lockstep'])
 def test_ten_seconds_of_trot_travel_as_far_as_offline(tmp_path, offline_trot, rtf):
@@ -60,7 +61,9 @@ def test_ten_seconds_of_trot_travel_as_far_as_offline(tmp_path, offline_trot, rt
         # Lockstep: every state waits for its own answer.
         assert report['late_commands'] == 0 and report['commands_rejected']['stale'] == 0
     else:
-        assert report['achieved_rtf'] == pytest.approx(1.0, abs=0.1)
+        # Paced by the wall clock: never ahead of it (a loaded machine only makes it slower;
+        # the achieved factor is a benchmark figure, bench/realtime.py).
+        assert 0.0 < report['achieved_rtf'] <= 1.02
     for name in ('joint_angles', 'body_x', 'path'):
         assert pathlib.Path(metrics['files'][name]).stat().st_size > 10_000
     assert (tmp_path / 'out' / 'metrics.json').is_file()

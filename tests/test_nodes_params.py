@@ -1,5 +1,5 @@
 """
-The nodes' parameters as ``ros2 param`` meets them, through real DDS (domains 80-83).
+The nodes' parameters as ``ros2 param`` meets them, through real DDS (domains 80-83, 87).
 
 Every parameter has a value in one GetParameters batch (``ros2 param dump`` is complete); a
 dump loaded back with ``--params-file`` starts the same configuration; the gait node shows the
@@ -195,9 +195,11 @@ def test_a_runtime_set_changes_the_gait_node(tmp_path):
                        10, 'gait_info with the new values')
             info = _latest_json(probe, 'gait_info')
             assert info['natural_frequency'] == 100.0 and info['heading_hold'] == 'off'
-            # Refusals: read-only (the gait), a placeholder, a bad word.
-            result = client.set_value('gait', 'pace')
+            # Refusals: read-only, a placeholder, a bad word, a gait the model lacks.
+            result = client.set_value('step_period', 2.0)
             assert not result.successful and 'read-only' in result.reason, result.reason
+            result = client.set_value('gait', 'walk')
+            assert not result.successful and 'gait:' in result.reason, result.reason
             result = client.set_value('natural_frequency', 0.0)
             assert not result.successful and 'natural_frequency' in result.reason
             result = client.set_value('heading_hold', 'sideways')
@@ -209,6 +211,60 @@ def test_a_runtime_set_changes_the_gait_node(tmp_path):
             assert values['heading_hold'] == 'off'
             probe.clear()
             probe.wait_for('motor_currents', 10)
+        assert 'Traceback' not in gait.log.read_text()
+    finally:
+        probe.close()
+
+
+def _legs(msg):
+    """Return {leg: (link1, link2) reference angles} of a joint_references message."""
+    angles = dict(zip(msg.name, msg.position))
+    return {leg: (angles[f'{leg}_link1'], angles[f'{leg}_link2'])
+            for leg in ('front_left', 'front_right', 'rear_left', 'rear_right')}
+
+
+def test_a_runtime_gait_change_walks_on_with_the_new_gait(tmp_path):
+    """``ros2 param set /gait gait pace`` on a trotting robot: through rest, then the pace."""
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import String
+    domain = 87
+    sim = _sim(tmp_path, domain, *params(model='quad', real_time_factor=0.0))
+    gait = NodeProcess(executable('quad_gait', 'trot'), domain, tmp_path / 'trot.log')
+    probe = Probe(domain, {'gait_info': String, 'joint_references': JointState},
+                  latched=['gait_info'])
+    try:
+        with processes(sim, gait):
+            sim.wait_for_log('clock running', 180)
+            client = ParamClient(probe, '/gait')
+            probe.wait_for('joint_references', 100, 60)
+            result = client.set_value('gait', 'pace')
+            assert result.successful, result.reason
+            result = client.set_value('gait', 'bound')
+            assert not result.successful and 'under way' in result.reason, result.reason
+            wait_until(lambda: _latest_json(probe, 'gait_info')['gait'] == 'pace', 20,
+                       'gait_info naming the pace')
+            start = len(probe.received['joint_references'])
+            # Three steps of 1 s for the change, two more of the pace.
+            probe.wait_for('joint_references', start + 2500, 240)
+            # (The state t = 0 is answered more than once while the sim waits for commands.)
+            refs = [m for _, m in probe.received['joint_references']][start - 1:]
+            start = 1
+            stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in refs]
+            assert all(b > a for a, b in zip(stamps, stamps[1:]))
+            theta = [[*m.position] for m in refs]
+            rate = [[*m.velocity] for m in refs]
+            # No jump: each sample moves no more than its rates allow over one period.
+            top = max(abs(v) for row in rate for v in row)
+            for a, b, ta, tb in zip(theta, theta[1:], stamps, stamps[1:]):
+                assert max(abs(x - y) for x, y in zip(a, b)) <= top * (tb - ta) * 1.05 + 1e-9
+            # At rest in between (every rate zero), and before it the trot's diagonal pairs,
+            # after it the pace's lateral pairs.
+            assert any(max(map(abs, row)) < 1e-9 for row in rate[start:])
+            before, after = _legs(refs[start - 1]), _legs(refs[-1])
+            assert before['front_left'] == before['rear_right'] != before['rear_left']
+            assert after['front_left'] == after['rear_left'] != after['rear_right']
+            assert ParamClient(probe, '/gait').values()['gait'] == 'pace'
+            assert "gait: changing to 'pace'" in gait.text()
         assert 'Traceback' not in gait.log.read_text()
     finally:
         probe.close()
@@ -228,4 +284,4 @@ def test_help_prints_the_usage_and_exits_without_a_node(tmp_path, package, exe):
     assert 'deriving the equations' not in out + result.stderr
     assert "gait '" not in result.stderr and result.stderr == ''
     if exe not in ('sim', 'gait'):
-        assert f"gait (string, default '{exe}')" in out
+        assert f"gait * (string, default '{exe}')" in out     # * = changes at run time

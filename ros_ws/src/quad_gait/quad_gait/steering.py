@@ -9,6 +9,11 @@ The thesis polynomials stay the shape of every step; three factors modulate them
 - the frequency factor ``k`` warps the schedule's phase φ: dφ/dt = k · T₀/T;
 - left and right strides differ by ±Δ to yaw.
 
+A change of gait (:meth:`Steering.change_gait`) goes through the standing pose: from the next
+boundary the strides go to zero over a step, then the mean pose moves from the old gait's to the
+new one's over a step (the gaits give their legs different patterns, so the cycle means differ),
+then the new gait starts at its phase zero with the strides growing from zero over a step.
+
 New targets are taken only at step boundaries (φ a multiple of the step period) and reached
 over the next step along a smoothstep, S(x) = 3x² − 2x³, which starts and ends with zero slope:
 the reference angle and its rate stay continuous (C¹), and the accelerations the servo's
@@ -108,6 +113,12 @@ def no_slip_speed(gait: Gait, joints: Sequence[str], link_lengths: dict[str, flo
     return total / n
 
 
+def cycle_mean(gait: Gait, joints: Sequence[str], samples_per_slot: int = 200) -> np.ndarray:
+    """Return each joint's mean reference angle over the gait's cycle, rad (the rest pose)."""
+    ts = (np.arange(gait.n_slots * samples_per_slot) + 0.5) * gait.period / samples_per_slot
+    return np.mean([gait.reference(t, joints)[0] for t in ts], axis=0)
+
+
 def _side(joint: str) -> float:
     leg = split_joint(joint)[0]
     return -1.0 if leg.endswith('left') else 1.0 if leg.endswith('right') else 0.0
@@ -178,14 +189,8 @@ class Steering:
         self.scale, self.start_delay = float(scale), float(start_delay)
         self.half_track = float(half_track)
         self.side = np.array([_side(j) for j in self.joints])
-        ts = (np.arange(gait.n_slots * 200) + 0.5) * gait.period / 200
-        self.mean = np.mean([gait.reference(t, self.joints)[0] for t in ts], axis=0)
-        g = self.gains
-        v0 = float(nominal_speed)
-        turning = self.half_track > 0.0 and bool(np.any(self.side))
-        wz = (g.yaw_feedforward * v0 * 2.0 * g.max_difference / (2.0 * self.half_track)
-              if turning else 0.0)
-        self.envelope = Envelope(v0, v0 * g.max_stride * g.max_frequency, wz, turning)
+        self.mean = cycle_mean(gait, self.joints)
+        self.envelope = self._envelope(nominal_speed)
         # Phase clock: one segment from (t0, phi0) with the frequency going k0 -> k1 over the
         # clock time blend (which covers exactly one step of phase), then k1.
         self._t0, self._phi0, self._blend = self.start_delay, 0.0, 0.0
@@ -209,6 +214,18 @@ class Steering:
         self._psi_prev: float | None = None
         self._psi_turns = 0.0
         self.achieved = (math.nan, math.nan)   # vx, wz measured over the last step
+        # A gait change under way: (gait, its no-slip speed, its cycle mean); and while the
+        # rest pose moves from one gait's mean to the other's, (from, to) over the step.
+        self._switch: tuple[Gait, float, np.ndarray] | None = None
+        self._pose: tuple[np.ndarray, np.ndarray] | None = None
+
+    def _envelope(self, nominal_speed: float) -> 'Envelope':
+        g = self.gains
+        v0 = float(nominal_speed)
+        turning = self.half_track > 0.0 and bool(np.any(self.side))
+        wz = (g.yaw_feedforward * v0 * 2.0 * g.max_difference / (2.0 * self.half_track)
+              if turning else 0.0)
+        return Envelope(v0, v0 * g.max_stride * g.max_frequency, wz, turning)
 
     # -- commands -----------------------------------------------------------------------------
     def clamp(self, vx: float, wz: float) -> tuple[tuple[float, float], list[str]]:
@@ -236,6 +253,31 @@ class Steering:
         self.heading_hold = bool(on)
         if on and not self.active:
             self.active = True
+
+    def change_gait(self, gait: Gait, nominal_speed: float) -> None:
+        """
+        Walk on with ``gait``, through the standing pose (see the module docstring).
+
+        The change starts at the next step boundary and takes three steps: to rest, to the new
+        gait's rest pose, and the new gait's first step. The command and the heading loop carry
+        on with the new gait.
+
+        :param gait: the new gait, for the same joints and with the same step period.
+        :param nominal_speed: its :func:`no_slip_speed`, m/s.
+        :raises ValueError: a change is already under way, or the step periods differ.
+        """
+        if self._switch is not None:
+            raise ValueError(f'a change to {self._switch[0].name!r} is under way')
+        if gait.period != self.gait.period:
+            raise ValueError(f'its step period ({gait.period:g} s) is not that of '
+                             f'{self.gait.name!r} ({self.gait.period:g} s)')
+        self._switch = (gait, float(nominal_speed), cycle_mean(gait, self.joints))
+        self.active = True
+
+    @property
+    def changing_gait(self) -> bool:
+        """True from :meth:`change_gait` until the new gait walks."""
+        return self._switch is not None
 
     # -- the phase clock ------------------------------------------------------------------------
     def _phase(self, t: float) -> tuple[float, float, float]:
@@ -284,7 +326,17 @@ class Steering:
         if self._started and phi >= self._next and t >= self.start_delay:
             while phi >= self._next:
                 self._boundary(self._next, body)
+                phi = self._phase(t)[0]     # a change of gait starts its phase again
             phi, w, dw = self._phase(t)
+        if self._pose is not None:
+            # At rest, the pose moving from one gait's mean to the next's over the step.
+            x = min(max((phi - self._phi0) / self.gait.period, 0.0), 1.0)
+            sx, dsx, ddsx = _smooth(x)
+            start, end = self._pose
+            period = self.gait.period
+            d1 = (end - start) * dsx / period
+            return (start + (end - start) * sx, d1 * w,
+                    (end - start) * ddsx / (period * period) * (w * w) + d1 * dw)
         theta0, rate0, accel0 = self.gait.reference(phi, self.joints)
         if phi < 0.0:
             return theta0, rate0 * w, accel0 * (w * w)
@@ -324,7 +376,21 @@ class Steering:
     # -- the loops, once per step -------------------------------------------------------------
     def _boundary(self, phi_b: float, body: Sequence[float] | None) -> None:
         t_b = self._time_of(phi_b)
+        if self._pose is not None:
+            # The rest pose is the new gait's: it starts at its phase zero.
+            gait, speed, mean = self._switch
+            self.gait, self.mean, self.envelope = gait, mean, self._envelope(speed)
+            self.command = self.clamp(*self.command)[0]
+            self._pose = self._switch = None
+            self._speed_i = self._yaw_i = 0.0
+            phi_b = 0.0
         left, right, k = self._targets(t_b, body)
+        if self._switch is not None:
+            # Changing gait: to rest first (no feedback meanwhile), then the pose.
+            if self._s1 == (0.0, 0.0):
+                self._pose = (self.mean, self._switch[2])
+            left = right = 0.0
+            self._speed_i = self._yaw_i = self._difference = 0.0
         k_now = self._k1
         self._t0, self._phi0, self._k0, self._k1 = t_b, phi_b, k_now, k
         # The clock time of one step of phase at the mean of the two frequencies.
@@ -383,7 +449,7 @@ class Steering:
             k = min(max(1.0, self._gain / g.max_stride), g.max_frequency)
             s = self._gain / k
         diff = 0.0
-        if self.envelope.turning:
+        if self.envelope.turning and (self.heading_hold or not self.nominal):
             # Cascade: heading (and sideways offset) -> yaw-rate target -> stride difference,
             # feed-forward through the yaw gain, integral on the yaw rate measured last step.
             target_w = wz

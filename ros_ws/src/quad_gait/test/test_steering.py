@@ -15,7 +15,8 @@ import yaml
 
 from quad_gait.controller import GaitController, servo_builder
 from quad_gait.gaits import load_gaits
-from quad_gait.steering import (load_steering_gains, no_slip_speed, Steering, SteeringGains)
+from quad_gait.steering import (cycle_mean, load_steering_gains, no_slip_speed, Steering,
+                                SteeringGains)
 from quad_gait.velocity_profile import load_profile, ProfilePlayer, Segment
 
 QUAD = ('front_left_link1', 'front_left_link2', 'front_right_link1', 'front_right_link2',
@@ -143,6 +144,57 @@ def test_a_zero_command_rests_in_the_mean_pose_and_restarts_without_a_jump(gaits
     assert np.abs(np.diff(theta, axis=0)).max() < np.abs(rate).max() * DT * 1.01
     _assert_c1(t, theta, rate, accel, step)
     assert steering.strides()[0] > 0                        # walking again
+
+
+def _drive_to(steering, duration, changes, hold=False, dt=DT):
+    """Like _drive, with {time: gait} changes of gait; also returns the phase per sample."""
+    body = FakeBody(steering)
+    if hold:
+        steering.hold_heading()
+    pending, out, pose = sorted(changes.items()), [], (0.0, 0.0, 0.0)
+    for k in range(int(round(duration / dt)) + 1):
+        t = k * dt
+        while pending and pending[0][0] <= t + 1e-12:
+            gait = pending.pop(0)[1]
+            steering.change_gait(gait, no_slip_speed(gait, QUAD, LENGTHS))
+        reference = steering.reference(t, pose)
+        phi = steering._phase(t)[0]
+        out.append((t, *reference, math.floor(phi / steering.gait.period), phi,
+                    steering.gait.name))
+        pose = body.advance(dt)
+    return [np.array([r[i] for r in out]) for i in range(7)]
+
+
+@pytest.mark.parametrize('old, new', [('trot', 'pace'), ('pace', 'bound'), ('bound', 'amble'),
+                                      ('amble', 'trot')])
+def test_a_change_of_gait_goes_through_rest_without_a_jump(gaits, old, new):
+    steering = _steering(gaits, old)
+    t, theta, rate, accel, step, phi, name = _drive_to(steering, 7.0, {2.3: gaits[new]})
+    _assert_c1(t, theta, rate, accel, step)
+    # From the next boundary (3 s): to rest by 4 s, the rest pose moves to the new gait's by
+    # 5 s, where the new gait starts at its phase zero and reaches its full stride by 6 s.
+    np.testing.assert_allclose(theta[np.abs(t - 4.0) < 1e-9][0],
+                               cycle_mean(gaits[old], QUAD), atol=1e-12)
+    np.testing.assert_allclose(theta[np.abs(t - 5.0) < 1e-9][0],
+                               cycle_mean(gaits[new], QUAD), atol=1e-12)
+    assert set(name[t < 5.0 - 1e-9]) == {old} and set(name[t > 5.0 + 1e-9]) == {new}
+    late = t > 6.0 + 1e-9
+    np.testing.assert_allclose(phi[late], t[late] - 5.0, atol=1e-9)
+    expected = np.array([gaits[new].reference(p, QUAD)[0] for p in phi[late]])
+    np.testing.assert_allclose(theta[late], expected, atol=1e-12)
+    assert not steering.changing_gait
+
+
+def test_a_change_of_gait_keeps_the_command_and_refuses_a_second_one(gaits):
+    steering = _steering(gaits)
+    steering.set_command(0.3, 0.0)
+    t, theta, rate, accel, step, _, _ = _drive_to(steering, 2.0, {0.5: gaits['pace']},
+                                                  hold=True)
+    assert steering.changing_gait
+    with pytest.raises(ValueError, match="a change to 'pace' is under way"):
+        steering.change_gait(gaits['bound'], 0.68)
+    _assert_c1(t, theta, rate, accel, step)
+    assert steering.command == (0.3, 0.0)
 
 
 def test_the_envelope_clamps_and_says_which_field(gaits):

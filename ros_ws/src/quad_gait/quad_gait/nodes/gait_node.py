@@ -33,11 +33,12 @@ Topics (names relative, so namespaces and remapping work):
 
 Parameters (``gait --help`` lists them): the placeholders of config/gait_node.yaml ('' and 0 =
 the data files' value) are declared resolved, so ``ros2 param get``/``dump`` show the values the
-node runs with and a dump restarts the same configuration. natural_frequency, damping_ratio,
-current_limit, heading_hold and cmd_vel_timeout change at run time (validated by the
-set-parameters callback, which answers a refusal with a reason; gait_info is re-published);
-the others, gait included (the gaits start from different poses: a switch would jump the
-reference), are read-only.
+node runs with and a dump restarts the same configuration. gait, natural_frequency,
+damping_ratio, current_limit, heading_hold and cmd_vel_timeout change at run time (validated by
+the set-parameters callback, which answers a refusal with a reason; gait_info is re-published);
+the others are read-only. A new gait takes over through the standing pose, without a jump in the
+references (quad_gait/steering.py: to rest over a step from the next boundary, the rest pose to
+the new gait's over the next, then its first step); the command and the heading loop carry on.
 
 The schedule is evaluated at the state's stamp minus ``start_delay``, so the gait follows the
 simulation clock whatever the real-time factor. Stopping this node leaves the simulator safe:
@@ -66,7 +67,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 from quad_gait.config import config_path
 from quad_gait.controller import GaitController, servo_builder
 from quad_gait.diagnostics import gait_statuses, GaitSnapshot
-from quad_gait.gaits import resolve_gait
+from quad_gait.gaits import Gait, resolve_gait
 from quad_gait.node_support import (check_runtime_value, declare_parameters, ExecutorThread,
                                     fail, init_ros, node_defaults, normalizer,
                                     ParameterSpec, PumpedCallbackGroup, TopicPump, usage,
@@ -83,8 +84,8 @@ NODE_NAME = 'gait'
 WARN_PERIOD = 5.0
 
 SPECS = (
-    ParameterSpec('gait', 'string', 'gait name from quad_gait config/gaits.yaml (the gaits '
-                  'start from different poses: fixed at start-up)'),
+    ParameterSpec('gait', 'string', 'gait name from quad_gait config/gaits.yaml; a change at '
+                  'run time walks on through the standing pose (three steps)', runtime=True),
     ParameterSpec('model', 'string', "model id the simulator runs; '' = the gait's first model"),
     ParameterSpec('natural_frequency', 'double',
                   'servo closed-loop natural frequency, rad/s; 0 = servo.yaml', 0.0, 1e4,
@@ -147,6 +148,7 @@ class GaitNode(Node):
                          if p['cmd_vel_profile'] else None)
         # Written by the executor thread, read by the pump's: one reference each, swapped whole.
         self._pending: tuple[float, float] | None = None
+        self._gait_request: tuple[Gait, float] | None = None     # a gait and its no-slip speed
         self._geometry: dict | None = None
         self._odom: list[tuple[int, bytes]] = []     # the latest odometry, serialized
         self._command_wall: float | None = None
@@ -239,6 +241,8 @@ class GaitNode(Node):
                 if value not in HEADING_HOLD_MODES:
                     problem = f'{spec.name}: expected one of {", ".join(HEADING_HOLD_MODES)}, ' \
                               f'got {param.value!r}'
+            if problem is None and spec.name == 'gait':
+                problem = self._gait_change_problem(value)
             if problem is None and spec.name in SERVO_GAINS and value == 0.0:
                 problem = f'{spec.name}: 0 (= servo.yaml) is for start-up only: give the value'
             if problem:
@@ -257,6 +261,11 @@ class GaitNode(Node):
             c._servo_for = build
             if servo is not None:
                 c.servo = servo
+        gait = self._resolved_gait(changes['gait']) if 'gait' in changes else None
+        if gait is not None and gait.name != self.controller.gait.name:
+            speed = no_slip_speed(gait, self.controller.joints,
+                                  self._geometry['link_lengths'])
+            self._gait_request = (gait, speed)      # the pump thread starts the change
         self.heading_mode = p['heading_hold']
         self.cmd_vel_timeout = p['cmd_vel_timeout']
         steering = self.controller.steering
@@ -332,6 +341,35 @@ class GaitNode(Node):
         limit = c.servo.gains.current_limit
         if currents.size and float(np.max(np.abs(currents))) >= limit * (1 - 1e-12):
             self.saturated += 1
+
+    def _resolved_gait(self, name: str) -> Gait:
+        p = self._p
+        return resolve_gait(name, self.model, gait_file=p['gait_file'] or None,
+                            mirrored=p['mirrored'])[0]
+
+    def _gait_change_problem(self, name: str) -> str | None:
+        """Return why the gait cannot change to ``name`` now, or None."""
+        try:
+            gait = self._resolved_gait(name)
+        except ValueError as exc:
+            return f'gait: {exc}'
+        c = self.controller
+        if gait.name == c.gait.name:
+            return None
+        if self._geometry is None or not c.joints:
+            return ('gait: a change walks through the standing pose, which needs the '
+                    'simulation running (sim_info and a joint_states): not yet')
+        steering = c.steering
+        if self._gait_request is not None or (steering is not None and steering.changing_gait):
+            return 'gait: a change of gait is under way: set it again when it has ended'
+        if gait.period != c.gait.period:
+            return (f'gait: {name!r} has another step period ({gait.period:g} s, '
+                    f'{c.gait.name!r} {c.gait.period:g} s)')
+        try:
+            no_slip_speed(gait, c.joints, self._geometry['link_lengths'])
+        except KeyError as exc:
+            return f'gait: sim_info has no link length for joint {exc}'
+        return None
 
     # -- steering ---------------------------------------------------------------------------
     def _on_sim_info(self, msg: String) -> None:
@@ -410,6 +448,14 @@ class GaitNode(Node):
               and time.monotonic() - self._command_wall > self.cmd_vel_timeout):
             command, self._resting = (0.0, 0.0), True
             self._warn('timeout', f'cmd_vel: none for {self.cmd_vel_timeout:g} s: coming to rest')
+        request = self._gait_request
+        if request is not None and self._attach():
+            self._gait_request = None
+            self.controller.steering.change_gait(*request)
+            self.controller.gait = request[0]
+            self.get_logger().info(f"gait: changing to '{request[0].name}' from the next step "
+                                   'boundary, through the standing pose')
+            self._publish_info()
         if command is not None and self._attach():
             self._pending = None
             if command != (0.0, 0.0) or self._profile is not None:
