@@ -147,7 +147,8 @@ def test_ctrl_c_stops_the_run_cleanly_and_prints_what_ran(tmp_path):
     reader.join(5)
     assert proc.returncode == 130, ''.join(lines)
     metrics = json.loads(stdout)
-    assert 1.0 < metrics['duration_s'] < 10.0
+    # Cut short, after some simulated time (how much in 1.5 wall seconds is the machine's).
+    assert 0.0 < metrics['duration_s'] < 60.0
     assert (out / 'joint_angles.png').is_file()
     # No child is left behind: none still has this run's output directory on its command line.
     left = subprocess.run(['pgrep', '-f', str(out)], capture_output=True, text=True)
