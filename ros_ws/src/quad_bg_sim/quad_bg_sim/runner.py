@@ -56,6 +56,10 @@ class RunConfig:
     :param cmd_vel: a velocity-command profile (quad_gait.velocity_profile) that steers the
         gait (closed loop, quad_gait.steering); None walks the open-loop schedule.
     :param heading_hold: close the heading loop (with the nominal stride when no profile).
+    :param servo_gains: joint-servo gains replacing servo.yaml's (``natural_frequency``
+        rad/s, ``damping_ratio``, ``current_limit`` A; quad_gait.controller.servo_builder).
+    :param step_period: duration of one gait step, s (the schedules are stretched to it);
+        None keeps the knot table's.
     """
 
     model: str = 'leg'
@@ -75,6 +79,8 @@ class RunConfig:
     record_duration: float | None = None
     cmd_vel: tuple[Segment, ...] | None = None
     heading_hold: bool = False
+    servo_gains: dict[str, float] = field(default_factory=dict)
+    step_period: float | None = None
 
     @property
     def steered(self) -> bool:
@@ -91,6 +97,10 @@ class RunConfig:
                                      and kept >= 0):
             raise ValueError(f'record_duration must be a number of seconds >= 0, got {kept!r}')
         ratio = self.control_period / self.physics_step
+        period = self.step_period
+        if period is not None and not (isinstance(period, (int, float)) and np.isfinite(period)
+                                       and period > 0):
+            raise ValueError(f'step_period must be a positive number of seconds, got {period!r}')
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             raise ValueError(f'control_period {self.control_period} s must be a whole number of'
                              f' physics steps ({self.physics_step} s)')
@@ -267,8 +277,9 @@ def run_streamed(config: RunConfig, progress: Callable[[float], None] | None = N
     model = build_model(config.model, config.tables, config.overrides)
     gait, _ = resolve_gait(config.gait or None, model.name, model.legs, config.gait_file,
                            config.mirrored)
-    controller = GaitController(gait, servo_builder(model.name, config.servo_file),
-                                joints=model.joints)
+    controller = GaitController(gait, servo_builder(model.name, config.servo_file,
+                                                    **config.servo_gains),
+                                step_period=config.step_period, joints=model.joints)
     tracking = _Tracking(controller, model, config) if config.steered else None
     n_sub = int(round(config.control_period / config.physics_step))
     n_control = int(round(config.duration / config.control_period))

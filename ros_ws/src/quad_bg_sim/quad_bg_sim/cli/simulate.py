@@ -8,7 +8,8 @@ from .common import (add_steering_arguments, check_writable, guarded, OneLinePar
                      parse_assignments)
 from ..bondgraph.integrate import DEFAULT_METHOD, METHODS
 from ..models import MODELS
-from ..runner import accuracy_warning, run_streamed, RunConfig
+from ..runner import accuracy_warning, run_streamed
+from ..settings import build_run_config
 
 # s of simulated time kept in the run record (and plotted) by default: the sim node's default.
 RECORD_DURATION = 600.0
@@ -29,7 +30,10 @@ def _parser() -> OneLineParser:
     p.add_argument('--method', default=DEFAULT_METHOD, choices=sorted(METHODS))
     p.add_argument('--params', nargs='+', metavar='FILE', help='parameter tables to use instead')
     p.add_argument('--set', nargs='+', default=[], metavar='NAME=VALUE',
-                   help='override single parameters')
+                   help='override single parameters: a table parameter of the model (mu_f,'
+                        ' R_m, ...), servo.natural_frequency, servo.damping_ratio,'
+                        ' servo.current_limit, gait.step_period (s), cmd_vel.vx (m/s),'
+                        ' cmd_vel.wz (rad/s: a constant command from t = 0)')
     p.add_argument('--mirrored', action='store_true', help='exchange left and right legs')
     p.add_argument('--json', action='store_true', help='print one JSON object')
     p.add_argument('--plot', metavar='FILE.png',
@@ -57,13 +61,13 @@ def main(argv: list[str] | None = None) -> int:
         if args.cmd_vel:
             from quad_gait.velocity_profile import load_profile
             profile = load_profile(args.cmd_vel)
-        config = RunConfig(model=args.model, gait=args.gait, duration=args.duration,
-                           physics_step=args.step, control_period=args.control_period,
-                           method=args.method, tables=tuple(args.params) if args.params else None,
-                           overrides=parse_assignments(args.set), mirrored=args.mirrored,
-                           record_duration=args.record_duration, cmd_vel=profile,
-                           heading_hold=args.heading_hold == 'on'
-                           or args.heading_hold == 'auto' and profile is not None)
+        config = build_run_config(
+            model=args.model, gait=args.gait, duration=args.duration, physics_step=args.step,
+            control_period=args.control_period, method=args.method,
+            tables=tuple(args.params) if args.params else None,
+            settings=parse_assignments(args.set), mirrored=args.mirrored,
+            record_duration=args.record_duration, profile=profile,
+            heading_hold=args.heading_hold)
 
         def progress(fraction: float) -> None:
             print(f'\rsimulate: {fraction * 100:5.1f} %', end='', file=sys.stderr, flush=True)
