@@ -40,6 +40,7 @@ PYTHON_KEYS = {
     'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'sympy': 'python3-sympy',
     'yaml': 'python3-yaml', 'matplotlib': 'python3-matplotlib',
     'zstandard': 'python3-zstandard', 'lz4': 'python3-lz4',
+    'tqdm': 'python3-tqdm',
 }
 # The engine's modules (sympy, scipy, the compiled kernels).
 ENGINE = ('quad_bg_sim.bondgraph', 'quad_bg_sim.models', 'quad_bg_sim.plant',
@@ -47,6 +48,8 @@ ENGINE = ('quad_bg_sim.bondgraph', 'quad_bg_sim.models', 'quad_bg_sim.plant',
 # From requirements.txt only (no rosdep key): named in a package.xml comment (imageio_ffmpeg
 # and foxglove are optional: animate's .mp4 without a system ffmpeg, live's server).
 PIP_ONLY = {'mcap', 'mcap_ros2', 'imageio_ffmpeg', 'foxglove'}
+# The sweep's Parquet writer (PyPI only, like the above).
+PIP_ONLY |= {'pyarrow'}
 
 
 def modules(package: str) -> list[Path]:
@@ -146,3 +149,12 @@ def test_animate_loads_no_ros_and_no_engine():
                         'quad_bg_sim.geometry, quad_bg_sim.analysis.run_record')
     assert not {m for m in loaded if m.split('.')[0] in ('sympy', 'scipy', 'rclpy')
                 or m.startswith(ENGINE)}
+
+
+def test_the_sweep_core_loads_no_ros():
+    # Studies, designs, the worker, the local backend and the results run in plain processes
+    # (and Ray workers): none of them may need rclpy.
+    loaded = _loaded_by('import quad_bg_sim.sweep.study, quad_bg_sim.sweep.worker, '
+                        'quad_bg_sim.sweep.backends, quad_bg_sim.sweep.results, '
+                        'quad_bg_sim.sweep.plots, quad_bg_sim.cli.sweep')
+    assert 'rclpy' not in loaded

@@ -15,6 +15,7 @@ setup(
         ('share/' + package_name + '/config', glob('config/*.yaml')),
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
         ('share/' + package_name + '/config/graphs', glob('config/graphs/*.yaml')),
+        ('share/' + package_name + '/config/studies', glob('config/studies/*.yaml')),
         ('share/' + package_name + '/rviz', glob('config/rviz/*.rviz')),
         ('share/' + package_name + '/foxglove', glob('config/foxglove/*.json')),
     ],
@@ -33,6 +34,7 @@ setup(
             'simulate = quad_bg_sim.cli.simulate:main',
             'sim = quad_bg_sim.nodes.sim_node:main',
             'bringup = quad_bg_sim.cli.bringup:main',
+            'sweep = quad_bg_sim.cli.sweep:main',
         ],
     },
 )

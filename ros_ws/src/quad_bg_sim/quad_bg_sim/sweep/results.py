@@ -160,16 +160,16 @@ class ResultsWriter:
         self.rows_written = 0
         header, rows, end = _read_csv(self.path)
         exists = self.path.exists() and self.path.stat().st_size > 0
-        if exists and not resume:
+        if rows and not resume:
             raise ValueError(f'{self.out} already holds results ({CSV_NAME}): --resume to '
                              'continue them, or another --out')
-        if header is not None and header != self.columns:
+        if resume and header is not None and header != self.columns:
             raise ValueError(f"{self.path}: its columns are not the study's (another study?):"
                              ' --out another folder')
         self.out.mkdir(parents=True, exist_ok=True)
         self.done = {int(r['index']) for r in rows}
         self._stream = open(self.path, 'r+b' if exists else 'wb')
-        if exists and header is not None:
+        if exists and header is not None and resume:
             self._stream.truncate(end)
             self._stream.seek(end)
         else:
