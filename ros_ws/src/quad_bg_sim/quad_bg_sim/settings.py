@@ -15,7 +15,10 @@ The names (each a float):
   it; the knot table's is 1 s);
 - ``cmd_vel.vx`` (m/s), ``cmd_vel.wz`` (rad/s): a constant velocity command from t = 0 that
   steers the gait (quad_gait.steering; the stride factor and step frequency follow from it),
-  instead of a ``--cmd-vel`` profile file.
+  instead of a ``--cmd-vel`` profile file;
+- ``motor.mu_scale`` (> 0): a factor on every motor constant (the gyrator moduli
+  ``mu_*_link*`` of the model's tables, or of their overrides): one axis for "the motor
+  constant". The servo keeps its own model of the motors (quad_gait config/servo.yaml).
 """
 
 import difflib
@@ -32,11 +35,14 @@ CMD_VEL_PREFIX = 'cmd_vel.'
 SERVO_GAINS = ('natural_frequency', 'damping_ratio', 'current_limit')
 GAIT_SETTINGS = ('step_period',)
 CMD_VEL_SETTINGS = ('vx', 'wz')
+MU_SCALE = 'motor.mu_scale'
+# The motor constants motor.mu_scale multiplies (fnmatch pattern of the table names).
+MU_PATTERN = 'mu_*_link*'
 # Every name that is not a table parameter (units for the help and the docs).
 EXTRA_SETTINGS = {
     'servo.natural_frequency': 'rad/s', 'servo.damping_ratio': '-',
     'servo.current_limit': 'A', 'gait.step_period': 's', 'cmd_vel.vx': 'm/s',
-    'cmd_vel.wz': 'rad/s',
+    'cmd_vel.wz': 'rad/s', MU_SCALE: '-',
 }
 
 
@@ -81,17 +87,21 @@ def check_setting(model_id: str, name: str, value: float | None, source: str) ->
     check_parameters({name: float(value)}, source)
 
 
-def split_settings(values: Mapping[str, float]) -> tuple[dict[str, float], dict[str, float],
-                                                         float | None, dict[str, float]]:
+def split_settings(values: Mapping[str, float], model: str | None = None,
+                   tables: tuple[str, ...] | None = None
+                   ) -> tuple[dict[str, float], dict[str, float], float | None, dict[str, float]]:
     """
     Split named settings into (table overrides, servo gains, step period, cmd_vel values).
 
-    Names are not checked here (the model checks its overrides; see :func:`check_setting`).
+    ``motor.mu_scale`` becomes overrides of the motor constants (from ``model``'s tables, or
+    ``tables``). Names are not checked here (the model checks its overrides; see
+    :func:`check_setting`).
     """
     overrides: dict[str, float] = {}
     servo: dict[str, float] = {}
     cmd_vel: dict[str, float] = {}
     step_period = None
+    scale = None
     for name, value in values.items():
         value = float(value)
         if name.startswith(SERVO_PREFIX) and name[len(SERVO_PREFIX):] in SERVO_GAINS:
@@ -100,8 +110,19 @@ def split_settings(values: Mapping[str, float]) -> tuple[dict[str, float], dict[
             step_period = value
         elif name.startswith(CMD_VEL_PREFIX) and name[len(CMD_VEL_PREFIX):] in CMD_VEL_SETTINGS:
             cmd_vel[name[len(CMD_VEL_PREFIX):]] = value
+        elif name == MU_SCALE:
+            scale = value
         else:
             overrides[name] = value
+    if scale is not None:
+        from fnmatch import fnmatchcase
+        from .models import MODELS
+        from .models.parameters import load_table
+        base: dict[str, float] = {}
+        for table in tables or (MODELS[model][1] if model in MODELS else ()):
+            base.update(load_table(table))
+        for name in sorted(n for n in base if fnmatchcase(n, MU_PATTERN)):
+            overrides[name] = overrides.get(name, base[name]) * scale
     return overrides, servo, step_period, cmd_vel
 
 
@@ -124,7 +145,10 @@ def build_run_config(model: str = 'leg', gait: str | None = None, duration: floa
     :raises ValueError: a bad servo gain or step period, a constant cmd_vel together with a
         profile (one line each); the model checks the table overrides when it is built.
     """
-    overrides, servo, step_period, cmd_vel = split_settings(settings or {})
+    settings = dict(settings or {})
+    if MU_SCALE in settings:
+        check_setting(model, MU_SCALE, float(settings[MU_SCALE]), source)
+    overrides, servo, step_period, cmd_vel = split_settings(settings, model, tables)
     for name, value in servo.items():
         check_setting(model, SERVO_PREFIX + name, value, source)
     if step_period is not None:

@@ -89,30 +89,53 @@ def _check_out(out: Path, study, resume: bool) -> None:
         raise ValueError(f'--out: cannot write {out} ({exc.strerror or exc})') from None
 
 
+def _stats(study, rows: list[dict]) -> dict:
+    """
+    Return per metric: min, mean, sd, max over the rows, and each parameter's rank correlation.
+
+    The rank correlation is Spearman's (ties in arbitrary order), None where either is constant.
+    """
+    import numpy as np
+    out = {}
+    for metric in study.metrics:
+        ok = [r for r in rows if r.get(metric) is not None and math.isfinite(float(r[metric]))]
+        if not ok:
+            continue
+        values = np.array([float(r[metric]) for r in ok])
+        entry = {'min': float(values.min()), 'mean': float(values.mean()),
+                 'sd': float(values.std()), 'max': float(values.max()), 'n': len(ok)}
+        ranks = {}
+        for name in study.parameter_names:
+            x = np.array([float(r[name]) for r in ok])
+            if len(ok) < 3 or np.ptp(x) == 0 or np.ptp(values) == 0:
+                ranks[name] = None
+                continue
+            rx = np.argsort(np.argsort(x)).astype(float)
+            ry = np.argsort(np.argsort(values)).astype(float)
+            ranks[name] = float(np.corrcoef(rx, ry)[0, 1])
+        entry['spearman'] = ranks
+        out[metric] = entry
+    return out
+
+
 def summarise(study, rows: list[dict], wall: float, workers: int, backend: str,
               chunk_size: int) -> dict:
-    """Return summary.json: counts, throughput, per-metric statistics, the best row."""
+    """Return summary.json: counts, throughput, per-metric statistics (per gait), the best."""
     from ..sweep.study import objective_value
     from ..sweep.worker import git_commit
     ok = [r for r in rows if not r.get('error')]
     failed = [r for r in rows if r.get('error')]
-    stats = {}
-    for metric in study.metrics:
-        values = [float(r[metric]) for r in ok
-                  if r.get(metric) is not None and math.isfinite(float(r[metric]))]
-        if values:
-            mean = sum(values) / len(values)
-            sd = math.sqrt(sum((v - mean) ** 2 for v in values) / len(values))
-            stats[metric] = {'min': min(values), 'mean': mean, 'sd': sd, 'max': max(values),
-                             'n': len(values)}
     out = {
         'study': study.name, 'file': study.path, 'model': study.model, 'gaits': study.gaits,
         'duration_s': study.duration, 'design': study.design,
         'parameters': list(study.parameter_names), 'points': len(rows), 'ok': len(ok),
         'failed': len(failed), 'wall_s': wall, 'backend': backend, 'workers': workers,
-        'chunk_size': chunk_size, 'git_commit': git_commit(), 'metrics': stats,
+        'chunk_size': chunk_size, 'git_commit': git_commit(), 'metrics': _stats(study, ok),
         'errors': [{'index': r['index'], 'error': r['error']} for r in failed[:20]],
     }
+    if len(study.gaits) > 1:
+        out['by_gait'] = {g: _stats(study, [r for r in ok if r['gait'] == g])
+                          for g in study.gaits}
     if study.objective is not None:
         scored = [(objective_value(study, r), r) for r in ok]
         scored = [(v, r) for v, r in scored if v is not None]
