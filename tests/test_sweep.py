@@ -296,15 +296,17 @@ def _simulate_metrics(point: dict, duration: float) -> dict:
 
 
 def test_a_point_is_bit_identical_to_simulate_and_a_diverging_point_is_recorded(tmp_path):
-    # servo.natural_frequency 2000 rad/s is far beyond the sampled servo loop's stability
-    # (config/servo.yaml): that run diverges; the sweep records it and runs the others.
+    # A knee spring of 1e200 N m/rad makes the state non-finite at the first step (the
+    # integrator is robust to everything short of that): those runs fail; the sweep records
+    # them and runs the others.
     path = _study(tmp_path, """
         model: quad
         gait: [trot, bound]
         duration: 1.0
         parameters:
           mu_f: [0.5, 0.9]
-          servo.natural_frequency: [120.0, 2000.0]
+          K_1: [10.0, 1.0e+200]
+          servo.natural_frequency: [120.0]
           gait.step_period: [0.9]
         metrics: [distance_x_m, slip_mean_mps, energy_J, dissipated_J, i2r_share,
                   distance_per_joule_m_per_J, tracking_rms_rad]
@@ -320,7 +322,8 @@ def test_a_point_is_bit_identical_to_simulate_and_a_diverging_point_is_recorded(
     assert (out / 'study.yaml').read_text() == path.read_text()
     summary = json.loads((out / 'summary.json').read_text())
     failed = [r for r in rows if r['error']]
-    assert failed and all(r['servo.natural_frequency'] == 2000.0 for r in failed)
+    assert [r['index'] for r in failed] == [1, 3, 5, 7]
+    assert all(r['K_1'] == 1e200 and 'integration failed' in r['error'] for r in failed)
     assert summary['failed'] == len(failed) and summary['ok'] == 8 - len(failed)
     for r in failed:
         assert '\n' not in r['error'] and all(r[m] is None for m in s.metrics)

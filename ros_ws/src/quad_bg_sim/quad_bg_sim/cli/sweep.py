@@ -49,8 +49,6 @@ def _parser() -> OneLineParser:
 
 def _backend(args: argparse.Namespace):
     if args.backend == 'local':
-        if args.address:
-            fail(PROG, '--address is for --backend ray')
         from ..sweep.backends import LocalBackend
         return LocalBackend(args.workers)
     try:
@@ -187,6 +185,8 @@ def main(argv: list[str] | None = None) -> int:
         from ..sweep.results import read_results, ResultsWriter
         from ..sweep.study import design_points, load_study
         from ..sweep.worker import columns, prepare
+        if args.backend == 'local' and args.address:
+            fail(PROG, '--address is for --backend ray')
         study = load_study(args.study)
         out = Path(args.out)
         _check_out(out, study, args.resume)
