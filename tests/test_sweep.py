@@ -424,3 +424,24 @@ def test_the_executable_refuses_bad_input_with_one_line(tmp_path):
     except ImportError:
         line = _error_line(_sweep(good, '--out', tmp_path / 'ray', '--backend', 'ray'))
         assert '--backend ray: Ray is not available' in line
+
+
+def test_the_named_settings_build_the_run_config_simulate_builds():
+    from quad_bg_sim.settings import build_run_config
+    from quad_gait.velocity_profile import Segment
+    config = build_run_config('quad', 'trot', settings={
+        'mu_f': 0.5, 'servo.natural_frequency': 150.0, 'gait.step_period': 0.8,
+        'cmd_vel.vx': 0.3, 'motor.mu_scale': 2.0, 'mu_rear_link2': 1.0})
+    assert config.servo_gains == {'natural_frequency': 150.0}
+    assert config.step_period == 0.8 and config.heading_hold
+    assert config.cmd_vel == (Segment(0.0, 0.3, 0.0),)
+    assert config.overrides['mu_f'] == 0.5
+    assert config.overrides['mu_front_link1'] == 4.2 and config.overrides['mu_rear_link2'] == 2.0
+    assert build_run_config('quad', settings={'mu_f': 0.5}).overrides == {'mu_f': 0.5}
+    for settings, words in [({'servo.damping_ratio': 0.0}, 'must be > 0'),
+                            ({'motor.mu_scale': -1.0}, 'must be > 0'),
+                            ({'gait.step_period': math.inf}, 'not a finite number')]:
+        with pytest.raises(ValueError, match=words):
+            build_run_config('quad', settings=settings)
+    with pytest.raises(ValueError, match='together'):
+        build_run_config('quad', settings={'cmd_vel.vx': 0.3}, profile=(Segment(0.0, 0.2),))

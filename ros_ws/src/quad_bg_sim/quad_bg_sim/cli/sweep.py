@@ -4,6 +4,7 @@ import argparse
 from functools import partial
 import json
 import math
+import os
 from pathlib import Path
 import sys
 import time
@@ -153,8 +154,14 @@ def _run(backend, study, todo: list, size: int, writer, total: int, quiet: bool)
     bar = None
     if not quiet and sys.stderr.isatty():
         from tqdm import tqdm
+        try:
+            terminal = os.get_terminal_size(sys.stderr.fileno())
+        except OSError:
+            terminal = os.terminal_size((0, 0))
+        # A terminal that reports no size (a bare pty) would hide the bar: assume 80 x 24.
+        fixed = {} if terminal.columns > 0 and terminal.lines > 0 else {'ncols': 80, 'nrows': 24}
         bar = tqdm(total=total, initial=total - len(todo), unit='run', desc=study.name,
-                   file=sys.stderr, dynamic_ncols=True, smoothing=0.1)
+                   file=sys.stderr, dynamic_ncols=not fixed, smoothing=0.1, **fixed)
     failed = 0
     try:
         for rows in backend.imap_unordered(partial(run_chunk, study), chunked(todo, size)):
