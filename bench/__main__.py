@@ -1,8 +1,8 @@
 """
 ``python -m bench [--quick] [SUITE ...]``: run benchmark suites and rewrite docs/benchmarks.md.
 
-Suites (all by default, in this order): offline, accuracy, growth, bgt, realtime; ``soak`` (30
-minutes, ``--minutes``) runs only when named. Each writes
+Suites (all by default, in this order): offline, accuracy, growth, bgt, realtime, sweep;
+``soak`` (30 minutes, ``--minutes``) runs only when named. Each writes
 its raw results to bench/results/<suite>.json; the report, docs/benchmarks.md, is then rebuilt
 from every results file present, so running a subset updates its own sections and keeps the
 others. ``--quick`` (a smoke run) keeps its results and report apart, in bench/results/quick/,
@@ -18,7 +18,7 @@ import traceback
 
 from bench.common import log, save_results
 
-SUITES = ('offline', 'accuracy', 'growth', 'bgt', 'realtime')
+SUITES = ('offline', 'accuracy', 'growth', 'bgt', 'realtime', 'sweep')
 # Suites run only when named.
 EXTRA_SUITES = ('soak',)
 

@@ -18,7 +18,8 @@ from typing import Any, Callable
 from bench.common import BENCH, DOC, load_results, results_dir, ROOT
 
 TEMPLATE = BENCH / 'report.md'
-SUITES = ('offline', 'accuracy', 'bgt', 'realtime', 'sim_profile', 'growth', 'soak')
+SUITES = ('offline', 'accuracy', 'bgt', 'realtime', 'sim_profile', 'growth', 'soak',
+          'sweep')
 BLOCK = re.compile(r'<!-- bench:(?P<name>[\w.]+) -->\n(?P<body>.*?)<!-- /bench:(?P=name) -->',
                    re.S)
 Results = dict[str, dict | None]
@@ -587,6 +588,31 @@ def _soak(r: Results) -> dict:
                       f'{_f(node.get("achieved_rtf"), 4)}, {_f(node.get("overruns"))} overruns; '
                       f'readers acknowledged the end: {_f(node.get("acked"))}.'
                       + ''.join(f' {x}.' for x in res.get('loss_lines', []))}
+
+
+# -- 7. sweep --------------------------------------------------------------------------------
+@block('sweep')
+def _sweep(r: Results) -> dict:
+    res = r['sweep']
+    rows = [[c['backend'], c['workers'], c['runs'], c['chunk_size'], _f(c['runs_per_min']),
+             _f(c['wall_median_s']), _f(c['startup_s']), c['errors']]
+            for c in res.get('cases', [])]
+    scaling = res.get('scaling_efficiency', {})
+    over = res.get('overheads', {})
+    local, ray = over.get('local', {}), over.get('ray', {})
+    base = res.get('in_process', {})
+    return {
+        'model': res.get('model', '–'), 'gait': res.get('gait', '–'),
+        'table': _rows(rows),
+        'scaling': ', '.join(f'{k} {_pct(v)}' for k, v in scaling.items()),
+        'baseline': _f(base.get('runs_per_min')),
+        'empty_local': _f(1e3 * local['empty_task_s']) if local else '–',
+        'empty_ray': _f(1e3 * ray['empty_task_s']) if ray else '–',
+        'short_local': _f(1e3 * local['short_task_s']) if local else '–',
+        'short_ray': _f(1e3 * ray['short_task_s']) if ray else '–',
+        'short_extra': _f(1e3 * over['ray_extra_per_short_task_s'])
+        if 'ray_extra_per_short_task_s' in over else '–',
+        'n_empty': _f(over.get('n_empty')), 'n_short': _f(over.get('n_short'))}
 
 
 # -- the document ----------------------------------------------------------------------------

@@ -45,8 +45,9 @@ PYTHON_KEYS = {
 ENGINE = ('quad_bg_sim.bondgraph', 'quad_bg_sim.models', 'quad_bg_sim.plant',
           'quad_bg_sim.runner')
 # From requirements.txt only (no rosdep key): named in a package.xml comment (imageio_ffmpeg
-# and foxglove are optional: animate's .mp4 without a system ffmpeg, live's server).
-PIP_ONLY = {'mcap', 'mcap_ros2', 'imageio_ffmpeg', 'foxglove'}
+# and foxglove are optional: animate's .mp4 without a system ffmpeg, live's server; ray and
+# optuna: sweep's and optimise's Ray backend and optimise's search, no rosdep keys).
+PIP_ONLY = {'mcap', 'mcap_ros2', 'imageio_ffmpeg', 'foxglove', 'ray', 'optuna'}
 
 
 def modules(package: str) -> list[Path]:

@@ -24,6 +24,8 @@
   <exec_depend>python3-sympy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <!-- ray (sweep/optimise --backend ray) and optuna (optimise), PyPI only, come from
+       requirements.txt -->
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -33,6 +33,7 @@ setup(
             'simulate = quad_bg_sim.cli.simulate:main',
             'sim = quad_bg_sim.nodes.sim_node:main',
             'bringup = quad_bg_sim.cli.bringup:main',
+            'optimise = quad_bg_sim.cli.optimise:main',
         ],
     },
 )
