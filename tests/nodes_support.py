@@ -24,7 +24,8 @@ FROM_SOURCE = os.environ.get('QUAD_NODES_FROM_SOURCE') == '1'
 PACKAGES = ('quad_bg_sim', 'quad_gait', 'quad_msgs_tools')
 MODULES = {('quad_bg_sim', 'sim'): 'quad_bg_sim.nodes.sim_node',
            ('quad_bg_sim', 'bringup'): 'quad_bg_sim.cli.bringup',
-           ('quad_bg_sim', 'simulate'): 'quad_bg_sim.cli.simulate'}
+           ('quad_bg_sim', 'simulate'): 'quad_bg_sim.cli.simulate',
+           ('quad_bg_sim', 'optimise'): 'quad_bg_sim.cli.optimise'}
 for _gait in ('gait', 'trot', 'pace', 'bound', 'amble', 'walk'):
     MODULES[('quad_gait', _gait)] = 'quad_gait.nodes.gait_node'
 
