@@ -56,6 +56,8 @@ def test_every_results_file_has_its_key_figures_in_the_report(tmp_path):
                    for m in _results('growth')['chain']],
         'soak': [f'| {name} | {_f(r["start_mb"])} | {_f(r["end_mb"])} | {_f(r["growth_mb"])} |'
                  for name, r in _results('soak')['rss_mb'].items()],
+        'sweep': [f'| {c["backend"]} | {c["workers"]} | {c["runs"]} | {c["chunk_size"]} | '
+                  f'{_f(c["runs_per_min"])} |' for c in _results('sweep')['cases']],
     }
     blocks = {m['name']: m['body'] for m in report.BLOCK.finditer(out)}
     for suite, figures in expected.items():

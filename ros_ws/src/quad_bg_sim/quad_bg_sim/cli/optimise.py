@@ -271,53 +271,61 @@ def optimise(args: argparse.Namespace) -> dict[str, Any]:
     optuna = _import_optuna()
     url = args.storage or f'sqlite:///{(out / "study.db").resolve()}'
     storage = make_storage(url)
-    name = args.study_name or study.name
-    direction = 'maximize' if study.objective.sense == 'maximise' else 'minimize'
-    existing = {s.study_name: s.n_trials for s in optuna.get_all_study_summaries(storage)}
-    seed = study.seed if args.seed is None else args.seed
-    # A resumed study's sampler starts from a new seed, so it does not repeat its first points.
-    sampler = optuna.samplers.TPESampler(seed=seed + existing.get(name, 0))
-    ostudy = optuna.create_study(study_name=name, storage=storage, direction=direction,
-                                 sampler=sampler, load_if_exists=True)
-    if ostudy.direction.name.lower() != direction:
-        raise ValueError(f"--storage {url}: study '{name}' there is to "
-                         f'{ostudy.direction.name.lower()}, this objective to {direction}')
     space = distributions(study)
-    prepare(study)
+    # The backend first: an unreachable cluster is one line before the study is touched.
     backend = make_backend(args)
-    bar = _Progress(args.trials, args.quiet)
-    best_value = None
-    failed = 0
-    start = time.perf_counter()
     with backend:
+        name = args.study_name or study.name
+        direction = 'maximize' if study.objective.sense == 'maximise' else 'minimize'
+        existing = {s.study_name: s.n_trials for s in optuna.get_all_study_summaries(storage)}
+        seed = study.seed if args.seed is None else args.seed
+        # A resumed study's sampler starts from another seed: it does not repeat its points.
+        sampler = optuna.samplers.TPESampler(seed=seed + existing.get(name, 0))
+        ostudy = optuna.create_study(study_name=name, storage=storage, direction=direction,
+                                     sampler=sampler, load_if_exists=True)
+        if ostudy.direction.name.lower() != direction:
+            raise ValueError(f"--storage {url}: study '{name}' there is to "
+                             f'{ostudy.direction.name.lower()}, this objective to {direction}')
+        prepare(study)
+        bar = _Progress(args.trials, args.quiet)
+        best_value = None
+        failed = 0
+        start = time.perf_counter()
         workers = getattr(backend, 'workers', None) or args.workers or 1
         batch = args.batch or 4 * workers
         size = max(1, batch // (2 * workers))
         fn = functools.partial(run_chunk, study)
         left = args.trials
-        while left > 0:
-            trials = {}
-            for _ in range(min(batch, left)):
-                trial = ostudy.ask(space)
-                trials[trial.number] = trial
-            left -= len(trials)
-            points = [(n, dict(t.params)) for n, t in trials.items()]
-            for rows in backend.imap_unordered(fn, chunked(points, size)):
-                for row in rows:
-                    trial = trials[row['index']]
-                    metrics = {m: row.get(m) for m in study.metrics}
-                    trial.set_user_attr('metrics', metrics)
-                    value = objective_value(study, row)
-                    if value is None:
-                        failed += 1
-                        trial.set_user_attr('error', row.get('error') or 'no objective value')
-                        ostudy.tell(trial, state=optuna.trial.TrialState.FAIL)
-                    else:
-                        ostudy.tell(trial, value)
-                        if best_value is None or (value > best_value if direction == 'maximize'
-                                                  else value < best_value):
-                            best_value = value
-                    bar.update(failed, best_value)
+        trials: dict = {}
+        try:
+            while left > 0:
+                trials = {}
+                for _ in range(min(batch, left)):
+                    trial = ostudy.ask(space)
+                    trials[trial.number] = trial
+                left -= len(trials)
+                points = [(n, dict(t.params)) for n, t in trials.items()]
+                for rows in backend.imap_unordered(fn, chunked(points, size)):
+                    for row in rows:
+                        trial = trials.pop(row['index'])
+                        trial.set_user_attr('metrics', {m: row.get(m) for m in study.metrics})
+                        value = objective_value(study, row)
+                        if value is None:
+                            failed += 1
+                            trial.set_user_attr('error', row.get('error') or 'no objective value')
+                            ostudy.tell(trial, state=optuna.trial.TrialState.FAIL)
+                        else:
+                            ostudy.tell(trial, value)
+                            if best_value is None or (value > best_value
+                                                      if direction == 'maximize'
+                                                      else value < best_value):
+                                best_value = value
+                        bar.update(failed, best_value)
+        finally:
+            # Trials asked but never told (an interrupt, a dead cluster) must not stay RUNNING.
+            for trial in trials.values():
+                trial.set_user_attr('error', 'not run: optimise stopped')
+                ostudy.tell(trial, state=optuna.trial.TrialState.FAIL)
     bar.close()
     elapsed = time.perf_counter() - start
     report = {'study': study.name, 'storage_study': name, 'storage': url,

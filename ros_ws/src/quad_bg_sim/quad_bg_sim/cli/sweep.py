@@ -34,10 +34,13 @@ def _parser() -> OneLineParser:
                    help='output folder: results.csv, results.parquet, study.yaml, summary.json')
     p.add_argument('--backend', default='local', choices=('local', 'ray'),
                    help='local: a process pool on this machine (default); ray: a Ray cluster '
-                        '(RAY_ADDRESS or --address, else a local Ray)')
+                        '(--address or RAY_ADDRESS, or --ray-local)')
     p.add_argument('--workers', type=_positive_int, metavar='N',
                    help='processes (local) or concurrent tasks (ray); default: every core')
     p.add_argument('--address', metavar='ADDR', help='the Ray cluster (--backend ray)')
+    p.add_argument('--ray-local', action='store_true',
+                   help='with --backend ray and no address: start a private Ray on this machine '
+                        '(127.0.0.1, no dashboard), stopped at the end')
     p.add_argument('--resume', action='store_true',
                    help='continue the results in DIR: run only the points not yet there')
     p.add_argument('--chunk-size', type=_positive_int, metavar='K',
@@ -59,7 +62,8 @@ def _backend(args: argparse.Namespace):
         fail(PROG, f'--backend ray: Ray is not available ({exc}); pip install ray, or use '
                    '--backend local')
     try:
-        return RayBackend(address=args.address, workers=args.workers)
+        return RayBackend(address=args.address, start_local=args.ray_local,
+                          workers=args.workers)
     except Exception as exc:  # noqa: B902 - any failure to connect is the user's one line
         fail(PROG, f'--backend ray: {" ".join(str(exc).split()) or type(exc).__name__}')
 
