@@ -32,6 +32,7 @@ import io
 import logging
 import os
 import socket
+import sys
 from typing import Any, Callable, Iterable, Iterator
 import warnings
 
@@ -91,6 +92,28 @@ def probe(address: str, timeout: float = CONNECT_TIMEOUT_S) -> None:
                          f'{exc.strerror or exc}') from None
 
 
+@contextlib.contextmanager
+def _silenced():
+    """Send stdout and stderr, Python's and the file descriptors' (Ray's C++ logs), to null."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = [os.dup(1), os.dup(2)]
+    null = os.open(os.devnull, os.O_WRONLY)
+    sink = io.StringIO()
+    try:
+        os.dup2(null, 1)
+        os.dup2(null, 2)
+        with warnings.catch_warnings(), contextlib.redirect_stderr(sink), \
+                contextlib.redirect_stdout(sink):
+            warnings.simplefilter('ignore')
+            yield
+    finally:
+        os.dup2(saved[0], 1)
+        os.dup2(saved[1], 2)
+        for fd in saved + [null]:
+            os.close(fd)
+
+
 def _run_task(fn: Callable[[Any], Any], chunk: Any, env: dict[str, str]) -> Any:
     """Run one Ray task: the driver's cache settings, then ``fn(chunk)``."""
     os.environ.update(env)
@@ -145,11 +168,8 @@ class RayBackend:
                     and split_address(address)[0] in LOCALHOST:
                 kwargs['_node_ip_address'] = '127.0.0.1'
         # Ray's start-up prints (and warns) on stdout and stderr: keep it out of the sweep's.
-        sink = io.StringIO()
         try:
-            with warnings.catch_warnings(), contextlib.redirect_stderr(sink), \
-                    contextlib.redirect_stdout(sink):
-                warnings.simplefilter('ignore')
+            with _silenced():
                 ray.init(**kwargs)
         except (ConnectionError, TimeoutError, RuntimeError, ValueError, OSError) as exc:
             where = f'the Ray cluster at {address}' if address else 'a local Ray'
