@@ -38,6 +38,8 @@ import warnings
 from .common import check_writable, fail, guarded, OneLineParser
 
 BACKENDS = ('local', 'ray')
+# Tries at opening an SQL storage that another process is creating.
+STORAGE_ATTEMPTS = 8
 # Metrics that depend on the machine, not on the run: left out of the confirmation.
 WALL_METRICS = ('wall_s', 'rtf')
 
@@ -113,7 +115,16 @@ def make_storage(url: str):
         if url.startswith('sqlite:///'):
             check_writable(url[len('sqlite:///'):], '--storage')
         kwargs = {'connect_args': {'timeout': 60}} if url.startswith('sqlite') else {}
-        return optuna.storages.RDBStorage(url, engine_kwargs=kwargs)
+        # Two processes creating a new storage's tables at once: the second one's schema
+        # insert collides with the first's (IntegrityError); the tables exist a moment later.
+        for attempt in range(STORAGE_ATTEMPTS):
+            try:
+                return optuna.storages.RDBStorage(url, engine_kwargs=kwargs)
+            except Exception as exc:  # noqa: B902 - SQLAlchemy's errors, retried or one line
+                if type(exc).__name__ not in ('IntegrityError', 'OperationalError') \
+                        or attempt == STORAGE_ATTEMPTS - 1:
+                    raise
+                time.sleep(0.2 * (attempt + 1))
     except ValueError as exc:
         message = str(exc)
         raise ValueError(message if message.startswith('--storage')
