@@ -24,8 +24,8 @@
   <exec_depend>python3-sympy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <!-- sweep: pyarrow (the Parquet results; PyPI, pinned in requirements.txt); ray (sweep and
-       optimise --backend ray) and optuna (optimise), PyPI only, from requirements.txt -->
+  <!-- sweep: pyarrow (the Parquet results; PyPI, pinned in requirements.txt); ray (the Ray
+       backend of sweep and optimise) and optuna (optimise), PyPI only, from requirements.txt -->
   <exec_depend>python3-tqdm</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
