@@ -14,9 +14,13 @@ Where Ray runs:
   with a plain TCP connection first (``connect_timeout``), so an unreachable one is one line
   before any run, not Ray's minute of retries and its log lines.
 * ``start_local=True``: a private Ray on this machine only, started and stopped by the
-  backend: bound to 127.0.0.1, no dashboard, usage statistics off, a small object store
-  (``object_store_mb``), ``num_cpus`` = ``workers`` or the machine's cores, Ray's logging at
-  ERROR. It fits a 2-core machine and CI.
+  backend: its node address is 127.0.0.1 (the driver, raylet and GCS talk over loopback), no
+  dashboard, usage statistics off, a small object store (``object_store_mb``), ``num_cpus`` =
+  ``workers`` or the machine's cores, Ray's logging at ERROR. It fits a 2-core machine and CI.
+  Ray 2.61's gRPC servers (GCS, raylet, workers) nevertheless listen on every interface (``ss
+  -ltn`` shows ``*:PORT``; Ray has no option to bind them to loopback): on a machine reachable
+  from others, firewall its ports; Ray 2.61 keeps an authentication token in
+  ``~/.ray/auth_token``, generated on its first start.
 
 The compiled kernel is shared through the code cache (quad_bg_sim.bondgraph.cache), never sent
 with the tasks: every worker process loads the kernel its node's cache holds. Each task sets
