@@ -3,7 +3,7 @@
 # below with Optuna (TPE); `sweep` runs the same file as a 20-point Latin hypercube. Nominal (the
 # thesis' gait): the knot table's 1 s step, servo.yaml's 130 rad/s and 0.7.
 #   optimise ros_ws/src/quad_bg_sim/config/studies/trot_optimisation.yaml --trials 96
-# Results: docs/studies.md, "Trot gait-parameter optimisation".
+# Results: docs/studies.md, "Study 3".
 name: trot_optimisation
 model: quad
 gait: trot
