@@ -35,6 +35,7 @@ setup(
             'sim = quad_bg_sim.nodes.sim_node:main',
             'bringup = quad_bg_sim.cli.bringup:main',
             'sweep = quad_bg_sim.cli.sweep:main',
+            'optimise = quad_bg_sim.cli.optimise:main',
         ],
     },
 )
