@@ -450,9 +450,11 @@ class GaitNode(Node):
             self._warn('timeout', f'cmd_vel: none for {self.cmd_vel_timeout:g} s: coming to rest')
         request = self._gait_request
         if request is not None and self._attach():
-            self._gait_request = None
             self.controller.steering.change_gait(*request)
             self.controller.gait = request[0]
+            # Cleared last: a set-parameters call in between sees the request or the change
+            # under way, never neither.
+            self._gait_request = None
             self.get_logger().info(f"gait: changing to '{request[0].name}' from the next step "
                                    'boundary, through the standing pose')
             self._publish_info()
